@@ -50,7 +50,8 @@ from scanvib.sampled import (
 def _numba_replay(
     samples: np.ndarray, passes: int, Ad: np.ndarray, Bd: np.ndarray, Cu: np.ndarray,
     Du: np.ndarray, Fu: np.ndarray, h: float, u_max: float, rate_max: float, aw: bool,
-    spike: float, stuck: int, recover: int, monitor: bool, u0: float, offsets: np.ndarray,
+    spike: float, stuck: int, clip: np.ndarray, recover: int, monitor: bool, u0: float,
+    offsets: np.ndarray,
 ) -> float:  # fmt: skip
     c, health = np.zeros(N_CTRL), np.zeros(N_HEALTH)
     m, tmp = np.zeros(N_MEAS), np.zeros(N_CTRL + N_MEAS)
@@ -64,7 +65,7 @@ def _numba_replay(
             for j in range(N_MEAS):
                 m[j] = samples[k, 1 + j]
             u = controller_step(c, m, u, Ad, Bd, Cu, Du, Fu, h, u_max, rate_max, aw, spike,
-                                stuck, recover, monitor, offsets, health, tmp)  # fmt: skip
+                                stuck, clip, recover, monitor, offsets, health, tmp)  # fmt: skip
             total += u
     return total
 
@@ -116,7 +117,8 @@ def run(passes: int, repeats: int) -> dict[str, Any]:
             ctrl.step(vel, acc, head, command)
 
     args = (d.Ad, d.Bd, d.Cu, d.Du, d.Fu, d.period, d.u_max, d.rate_max, d.anti_windup,
-            d.spike, d.stuck, d.recover, d.monitor, d.initial_u, vectors.offsets)  # fmt: skip
+            d.spike, d.stuck, d.clip, d.recover, d.monitor, d.initial_u,
+            vectors.offsets)  # fmt: skip
     _numba_replay(samples, 1, *args)  # compile (or load from the cache) first
     py_ns = 1e9 * best(python_object, repeats) / n
     nb_ns = 1e9 * best(lambda: _numba_replay(samples, passes, *args), repeats) / (n * passes)

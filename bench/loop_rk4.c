@@ -1,5 +1,5 @@
 /*
- * Benchmark baseline: the scanvib closed loop (EQUATIONS.md, Eqs. 1-3, 10, 11,
+ * Benchmark baseline: the scanvib closed loop (docs/model.md, Eqs. 1-3, 10, 11,
  * 17) as plain C, integrated with the same classical RK4 and the same output
  * rows as scanvib.simulate.rk4_kernel (one 12-column row per saved step).
  *

@@ -49,10 +49,15 @@ def test_simulate_writes_csv_sidecar_and_prints_metrics(
 
 
 def test_feedforward_and_literal_passive_flags(capsys: pytest.CaptureFixture[str]) -> None:
-    code, out, _ = run(capsys, "config", "--feedforward", "--passive-input", "29.2")
+    code, out, _ = run(capsys, "config", "--feedforward")
     data = tomllib.loads(out)
     assert code == 0 and data["controller"]["feedforward"] is True
-    assert data["controller"]["passive_input"] == 29.2
+    code, out, _ = run(capsys, "config", "--controller", "passive", "--passive-input", "29.2")
+    data = tomllib.loads(out)
+    assert code == 0 and data["controller"]["passive_input"] == 29.2
+    # Each flag only counts for its own controller kind; the other is refused, not ignored.
+    code, _, err = run(capsys, "config", "--feedforward", "--passive-input", "29.2")
+    assert code == 2 and "controller.passive_input = 29.2 has no effect" in err
 
 
 @pytest.mark.parametrize(
@@ -168,3 +173,57 @@ def test_outputs_get_the_usual_file_mode(
     code, _, _ = run(capsys, "simulate", "--duration", "1.5", "--out", str(target))
     assert code == 0
     assert (target.stat().st_mode & 0o777) == (0o666 & ~mask)
+
+
+def test_an_internal_error_is_one_line_with_status_70(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A bug is reported in one line (no traceback) unless SCANVIB_DEBUG asks for it."""
+    from scanvib.cli import runs
+
+    def broken(args: object) -> int:
+        raise TypeError("unexpected")
+
+    monkeypatch.setattr(runs, "cmd_config", broken)
+    monkeypatch.delenv("SCANVIB_DEBUG", raising=False)
+    code, _, err = run(capsys, "config")
+    assert code == 70 and err == (
+        "scanvib: internal error: TypeError: unexpected (a bug in scanvib; "
+        "SCANVIB_DEBUG=1 shows the traceback)\n"
+    )
+    monkeypatch.setenv("SCANVIB_DEBUG", "1")
+    with pytest.raises(TypeError, match="unexpected"):
+        run(capsys, "config")
+
+
+def test_library_warnings_do_not_reach_the_terminal(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import warnings
+
+    import numpy as np
+
+    from scanvib.cli import runs
+
+    def noisy(args: object) -> int:
+        warnings.warn("raw library warning", RuntimeWarning, stacklevel=1)
+        np.log(np.zeros(1))  # a NumPy divide-by-zero warning
+        return 0
+
+    monkeypatch.setattr(runs, "cmd_config", noisy)
+    code, out, err = run(capsys, "config")
+    assert code == 0 and out == "" and err == ""
+
+
+def test_a_closed_pipe_ends_quietly(tmp_path: Path) -> None:
+    """Output into a pipe whose reader has gone (`scanvib config | head`): 141, no stderr."""
+    exe = Path(sys.executable).parent / "scanvib"
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "scanvib"]
+    read_end, write_end = os.pipe()
+    os.close(read_end)  # the reader is gone before the first write
+    try:
+        proc = subprocess.run([*cmd, "config"], stdout=write_end, stderr=subprocess.PIPE,
+                              timeout=120, check=False)  # fmt: skip
+    finally:
+        os.close(write_end)
+    assert proc.returncode == 141 and proc.stderr == b""

@@ -23,6 +23,7 @@ from scanvib.compare import (
     METHODS,
     Comparison,
     build_cell,
+    method_config,
     run_cell,
     run_compare,
     scenarios,
@@ -223,3 +224,96 @@ def test_bad_input_is_one_line_exit_2_and_no_files(
     assert code == 2
     assert err.count("\n") == 1 and err.startswith("scanvib: error:") and text in err
     assert stdout == "" and not out.exists()
+
+
+# --- issue 11: settings the comparison sets, sizes checked before any run -----------------
+
+
+def _cells(base: Config) -> list:
+    from scanvib.compare import scenarios
+    from scanvib.effect import effective_dict
+
+    return [effective_dict(method_config(s.config, m)) for s in scenarios(base) for m in METHODS]
+
+
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [
+        ("controller.kind", "passive"),
+        ("controller.feedforward", True),
+        ("controller.passive_input", 3.0),
+    ],
+)
+def test_study_sets_keys_have_no_effect_on_any_cell(key: str, value: object) -> None:
+    from scanvib.compare import STUDY_SETS
+
+    assert key in STUDY_SETS
+    section, name = key.split(".")
+    base = short_base()
+    assert _cells(base.with_values(section, **{name: value})) == _cells(base)
+
+
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [("controller.alpha", 30.0), ("controller.beta", 99.0), ("scan.lines", 2),
+     ("plant.d", 0.5)],
+)  # fmt: skip
+def test_other_keys_reach_some_cell(key: str, value: float) -> None:
+    from scanvib.compare import STUDY_SETS, study_configs
+
+    assert key not in STUDY_SETS
+    section, name = key.split(".")
+    base = short_base()
+    assert _cells(base.with_values(section, **{name: value})) != _cells(base)
+    assert len(study_configs(base)) == len(SCENARIOS) * len(METHODS)
+
+
+@pytest.mark.parametrize(
+    ("flags", "named"),
+    [
+        (("--duration", "1e7"), "simulation.duration = 1e+07 s"),
+        (
+            (
+                "--preset",
+                "mems",
+                "--set",
+                "scan.lines=1000000000",
+                "--set",
+                "scan.pattern='raster'",
+            ),
+            "scan.lines = 1000000000",
+        ),
+    ],
+)
+def test_oversized_comparison_is_refused_before_any_run(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    flags,
+    named,
+) -> None:
+    import scanvib.compare as compare_module
+
+    def refuse(*args, **kwargs):  # type: ignore[no-untyped-def]
+        raise AssertionError("a cell ran before the size check")
+
+    monkeypatch.setattr(compare_module, "run_design", refuse)
+    out = tmp_path / "c"
+    code, _, err = run(capsys, "compare", *flags, "--out", str(out))
+    assert code == 2
+    assert err.count("\n") == 1 and named in err and "too large" in err, err
+    assert not out.exists()
+
+
+def test_comparison_cost_is_the_sum_of_its_cells(monkeypatch: pytest.MonkeyPatch) -> None:
+    from scanvib.budget import run_cost
+    from scanvib.compare import check_cost_of, scenarios
+    from scanvib.errors import ParameterError
+
+    chosen = scenarios(short_base())
+    seconds = sum(run_cost(method_config(s.config, m))[1] for s in chosen for m in METHODS)
+    monkeypatch.setenv("SCANVIB_TIME_LIMIT", str(1.02 * seconds))
+    check_cost_of(chosen, list(METHODS))
+    monkeypatch.setenv("SCANVIB_TIME_LIMIT", str(0.98 * seconds))
+    with pytest.raises(ParameterError, match="the comparison"):
+        check_cost_of(chosen, list(METHODS))

@@ -177,3 +177,77 @@ def test_other_commands_keep_their_preset() -> None:
     # the experiment's preset default must not leak into the other commands
     assert build_parser().parse_args(["config"]).preset == "paper"
     assert build_parser().parse_args(["experiment", "--out", "x"]).preset == "mems"
+
+
+# --- issue 11: settings the experiment sets, sizes checked before any run -----------------
+
+
+def _short_base():  # type: ignore[no-untyped-def]
+    return layered_config("mems", None, SHORT, [], EXPERIMENT_DEFAULTS)
+
+
+def _runs_of(base) -> list:  # type: ignore[no-untyped-def]
+    from scanvib.effect import effective_dict
+    from scanvib.experiment import experiment_runs
+
+    return [(r.name, effective_dict(r.config)) for r in experiment_runs(base)]
+
+
+def test_study_sets_keys_have_no_effect_on_any_run() -> None:
+    from scanvib.experiment import STUDY_SETS
+
+    assert frozenset({"controller.kind"}) == STUDY_SETS
+    base = _short_base()
+    assert _runs_of(base.with_values("controller", kind="passive")) == _runs_of(base)
+
+
+@pytest.mark.parametrize(
+    ("section", "name", "value"),
+    [("actuator", "u_max", 0.5), ("surface", "seed", 7), ("sensors", "seed", 7),
+     ("controller", "beta", 99.0)],
+)  # fmt: skip
+def test_other_keys_reach_the_runs(section: str, name: str, value: object) -> None:
+    base = _short_base()
+    assert _runs_of(base.with_values(section, **{name: value})) != _runs_of(base)
+
+
+@pytest.mark.parametrize(
+    ("flags", "named"),
+    [
+        (("--seeds", "1000000000"), "seeds = 1000000000"),
+        (("--duration", "1e7"), "simulation.duration = 1e+07 s"),
+    ],
+)
+def test_oversized_experiment_is_refused_before_any_run(
+    capsys: pytest.CaptureFixture[str],
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    flags: tuple[str, ...],
+    named: str,
+) -> None:
+    import scanvib.experiment as experiment_module
+
+    def refuse(*args, **kwargs):  # type: ignore[no-untyped-def]
+        raise AssertionError("a run started before the size check")
+
+    monkeypatch.setattr(experiment_module, "simulate", refuse)
+    out = tmp_path / "never"
+    code, stdout, err = run(capsys, "experiment", "--out", str(out), *flags)
+    assert code == 2 and stdout == ""
+    assert err.count("\n") == 1 and named in err and "too large" in err, err
+    assert not out.exists()
+
+
+def test_experiment_cost_counts_three_runs_a_further_plate(monkeypatch: pytest.MonkeyPatch) -> None:
+    from scanvib.budget import run_cost
+    from scanvib.errors import ParameterError
+    from scanvib.experiment import check_options, experiment_runs
+
+    base = _short_base()
+    each = [run_cost(r.config)[1] for r in experiment_runs(base)]
+    seconds = sum(each) + 9 * sum(each[:3])  # 10 plates
+    monkeypatch.setenv("SCANVIB_TIME_LIMIT", str(1.02 * seconds))
+    check_options(base, 10)
+    monkeypatch.setenv("SCANVIB_TIME_LIMIT", str(0.98 * seconds))
+    with pytest.raises(ParameterError, match="seeds = 10"):
+        check_options(base, 10)

@@ -151,6 +151,8 @@ def test_vectors_hold_saturation_and_a_flagged_fault(exports: dict[str, Path]) -
     [
         ["--preset", "paper", "--sample-rate", "1000"],  # no spike check: a NaN fault
         ["--set", "faults.kind=stuck", "--set", "faults.signal=drive_acc", "--float32"],
+        # clipped readings at ±0.8 m/s² repeat without being stuck (the CLIP table of the C)
+        ["--set", "sensors.drive_acc_range=0.8", "--set", "sensors.head_acc_range=0.8"],
         [
             "--set",
             "faults.kind=dropout",
@@ -257,6 +259,7 @@ def test_readme_and_manifest_document_the_export(exports: dict[str, Path]) -> No
         (["--sample-rate", "500"], "too low for the design: fastest closed-loop pole"),
         (["--alpha", "200", "--sample-rate", "402"], "the sampled loop is unstable"),
         (["--T", "0.01"], "unstable at any sample rate"),
+        (["--sample-rate", "1e12"], "controller.sample_rate = 1e+12 Hz"),  # the vector run's size
         (["--preset", "paper"], "continuous"),
     ],
 )

@@ -28,7 +28,14 @@ def test_sensor_faults_never_reach_the_motor(mems: Config, kind: str, signal: st
     assert flag[t > 1.75].max() == 0  # control resumes after it
     encoder_stuck = kind == "stuck" and signal == "drive_vel"
     if not encoder_stuck:  # a repeated encoder count is normal, so it is not flagged
-        assert flag[(t >= 1.5) & (t < 1.5 + 2e-3)].max() == 1 or kind == "stuck"
+        # A stuck reading is flagged once it has repeated stuck_samples times: the frozen
+        # value is read at samples k0, k0+1, ..., so the flag rises at sample k0 + n.
+        h = 1.0 / mems.controller.sample_rate
+        n = mems.controller.stuck_samples if kind == "stuck" else 0
+        first = (t >= 1.5) & (t < 1.5 + (n + 2) * h)
+        assert flag[first].max() == 1
+        if kind == "stuck":  # and not before it has repeated n times
+            assert flag[(t >= 1.5) & (t < 1.5 + (n - 1) * h)].max() == 0
         assert flag[(t >= 1.5) & (t < 1.6)].max() == 1
 
 

@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 
 from scanvib.cli import main
-from scanvib.identify import IdentifyError, fit_drive, identify
+from scanvib.identify import Identification, IdentifyError, fit_drive, identify
 from scanvib.identify_report import params_toml, write_report
 from scanvib.logs import Log, log_from_samples, read_log, write_log
 from scanvib.openloop import play
@@ -128,10 +128,19 @@ def test_round_trip_identify_simulate_identify(
     assert "ks_ms  =" in out and "wrote" in out
 
 
-def test_two_logs_and_the_report(tmp_path: Path) -> None:
-    plant = {"ks_ms": 4200.0, "cs_ms": 4.0, "d": 0.8, "bt_mt": 1.1, "ct_mt": 0.7}
-    logs = [synthetic_log(plant, np.array([1.0, 1.0]), seed=s, duration=14.0) for s in (1, 2)]
-    result = identify(logs, PRESETS["mems"])
+TWO_LOG_PLANT = {"ks_ms": 4200.0, "cs_ms": 4.0, "d": 0.8, "bt_mt": 1.1, "ct_mt": 0.7}
+
+
+@pytest.fixture(scope="module")
+def two_logs() -> Identification:
+    """One identification from two 14 s logs of TWO_LOG_PLANT (shared by several tests)."""
+    logs = [synthetic_log(TWO_LOG_PLANT, np.array([1.0, 1.0]), seed=s, duration=14.0)
+            for s in (1, 2)]  # fmt: skip
+    return identify(logs, PRESETS["mems"])
+
+
+def test_two_logs_and_the_report(two_logs: Identification, tmp_path: Path) -> None:
+    plant, result = TWO_LOG_PLANT, two_logs
     assert not check({n: e.value for n, e in result.estimates.items()}, plant)
     written = write_report(result, tmp_path / "fit")
     names = {p.name for p in written}
@@ -143,8 +152,16 @@ def test_two_logs_and_the_report(tmp_path: Path) -> None:
         result.estimates["ks_ms"].value
     )
     rows = {r["parameter"]: r for r in data["identification"]["parameters"]}
-    lo, hi = rows["d"]["final"]["ci95"]
-    assert lo < result.estimates["d"].value < hi
+    for name, truth in plant.items():
+        lo, hi = rows[name]["final"]["ci95"]
+        # the interval holds the truth, and is no wider than the accuracy the identification
+        # is required to reach (an interval wider than that would say nothing)
+        assert lo <= truth <= hi, (name, lo, truth, hi)
+        assert 0.0 < 0.5 * (hi - lo) <= TOLERANCE.get(name, 0.2) * truth, (name, lo, hi)
+        # it includes the model-error term: the distance to the independent early estimate
+        stages = rows[name]["stages"]
+        early = stages.get("drive (Eq. 1)") or stages["ring-down"]
+        assert 0.5 * (hi - lo) >= abs(rows[name]["final"]["value"] - early["value"]) * (1 - 1e-12)
     assert set(rows["ks_ms"]["stages"]) == {"Welch PSD", "ring-down"}
     assert len(data["identification"]["logs"]) == 2
     text = params_toml(result)
@@ -186,8 +203,15 @@ def test_logs_without_information_are_refused() -> None:
         ("t,u,drive_vel,drive_acc,head_acc\n" + "0,0,0,0,0\n" * 200, "time does not increase"),
         ("t,u,drive_vel,drive_acc,head_acc\n0,0,0,0,nan\n", "non-finite value"),
         ("t,u,drive_vel,drive_acc,head_acc\n0,0,0,0,0\n", "at least 100 are needed"),
+        ("t,u,drive_vel,drive_acc,head_acc\n" + "".join(
+            f"{i * 1e-3},{1e300 if i == 150 else 0},0,0,0\n" for i in range(300)),
+         "row 151, column 'u' = 1e+300 is out of range; allowed: |u| <= 1e+06 input units"),
+        ("t,u,drive_vel,drive_acc,head_acc\n" + "".join(
+            f"{i * 1e-9},{int(i > 50)},{i * 1e-3},0.1,0.2\n" for i in range(300)),
+         "is sampled at 1e+09 Hz, out of range; allowed: 10 Hz to 100000 Hz"),
+        ("t,u,drive_vel,drive_acc,head_acc\n" + "\x00\x01\x02" * 50, "is a binary file"),
     ],
-)
+)  # fmt: skip
 def test_cli_refuses_bad_logs_with_one_line(
     content: str, text: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -197,3 +221,108 @@ def test_cli_refuses_bad_logs_with_one_line(
     err = capsys.readouterr().err
     assert code == 2 and text in err and err.count("\n") == 1
     assert not (tmp_path / "p.toml").exists()
+
+
+CONTROLLER_TOML = """[controller]
+alpha = 30.0
+sample_rate = 500.0
+[sensors]
+seed = 3
+"""
+
+
+@pytest.mark.parametrize(
+    ("base", "source"),
+    [
+        ("mems", None),
+        ("paper", None),
+        ("controller-toml", None),
+        ("mems", "rig\n[controller]\nkind = 'passive'\n.csv"),
+        ("controller-toml", "a.csv\r\n[plant]\nd = 5 #"),
+    ],
+    ids=["mems", "paper", "with [controller]", "newline name", "crlf name"],
+)
+def test_params_toml_always_loads_back(
+    base: str, source: str | None, two_logs: Identification, tmp_path: Path
+) -> None:
+    from dataclasses import replace
+
+    from scanvib.config import build, load_toml
+    from scanvib.effect import effective_dict
+
+    cfg_file = tmp_path / "base.toml"
+    cfg_file.write_text(CONTROLLER_TOML)
+    config = build("mems", cfg_file) if base == "controller-toml" else PRESETS[base]
+    config = replace(config, plant=two_logs.config.plant)
+    logs = two_logs.logs if source is None else [replace(two_logs.logs[0], source=source)]
+    result = replace(two_logs, config=config, logs=logs)
+    out = tmp_path / "p.toml"
+    out.write_text(params_toml(result))
+    data = load_toml(out)
+    assert sorted(data) == sorted(config.to_dict())  # every section once, nothing else
+    assert out.read_text().count("\n[controller]\n") == 1
+    # scanvib loads it as the identified configuration, whatever the preset underneath
+    for name in ("paper", "mems"):
+        loaded = build(name, out)
+        assert effective_dict(loaded) == effective_dict(config)
+        assert loaded.plant == config.plant
+    if base == "controller-toml":
+        assert data["controller"]["alpha"] == 30.0 and data["controller"]["sample_rate"] == 500.0
+
+
+@pytest.mark.parametrize(
+    ("name", "value", "half", "text"),
+    [
+        ("bt_mt", 2.8e-301, 1e-300, "plant.bt_mt = 2.8e-301 ± 1e-300 (95 %) is not distinguish"),
+        ("ks_ms", 50.0, 60.0, "plant.ks_ms = 50 ± 60 (95 %) is not distinguishable from 0"),
+        ("d", float("nan"), 0.1, "plant.d = nan ± 0.1 is not finite"),
+        ("cs_ms", 1.0, float("inf"), "plant.cs_ms = 1 ± inf is not finite"),
+        ("cs_ms", -0.5, 0.1, "the identified plant is out of range: plant.cs_ms"),
+        ("ct_mt", -1.0, 0.1, "the identified plant is out of range: plant.ct_mt"),
+    ],
+)
+def test_meaningless_estimates_are_refused(name: str, value: float, half: float,
+                                           text: str) -> None:  # fmt: skip
+    from scanvib.identify import Estimate, check_estimates
+
+    theta = {n: Estimate(1.0, 0.01) for n in ("bt_mt", "ct_mt", "ks_ms", "cs_ms", "d")}
+    check_estimates(theta)  # sound estimates pass
+    theta[name] = Estimate(value, half)
+    with pytest.raises(IdentifyError) as info:
+        check_estimates(theta)
+    assert str(info.value).startswith(text) or text in str(info.value)
+    assert "\n" not in str(info.value)
+
+
+def test_in_memory_logs_with_absurd_values_are_refused() -> None:
+    from scanvib.logs import LogError
+
+    n = 2000
+    t = np.arange(n) * 1e-3
+    u = np.where(t > 0.5, 1.0, 0.0)
+    u[1500] = 1e300
+    log = Log(t, u, np.cumsum(u) * 1e-3, np.zeros(n), np.zeros(n), source="mem")
+    with pytest.raises(LogError, match=r"log 'mem': row 1501, column 'u' = 1e\+300 is out of"):
+        identify([log], PRESETS["paper"])
+    fast = Log(t * 1e-6, np.where(t > 0.5, 1.0, 0.0), t, np.zeros(n), np.zeros(n), source="ns")
+    with pytest.raises(LogError, match=r"log 'ns' is sampled at 1e\+09 Hz, out of range"):
+        identify([fast], PRESETS["paper"])
+    with pytest.raises(IdentifyError, match="no logs"):
+        identify([], PRESETS["paper"])
+
+
+def test_identification_size_is_checked_before_work(monkeypatch: pytest.MonkeyPatch) -> None:
+    import time
+
+    from scanvib.errors import ParameterError
+
+    n = 5000
+    t = np.arange(n) * 1e-3
+    log = Log(t, np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n))
+    monkeypatch.setenv("SCANVIB_TIME_LIMIT", "1")  # 5000 samples need about 7.5 s
+    start = time.perf_counter()
+    with pytest.raises(ParameterError) as info:
+        identify([log, log], PRESETS["paper"])
+    assert time.perf_counter() - start < 1.0
+    assert str(info.value).startswith("identify on 2 log(s) of 10000 samples in all is too large")
+    assert "allowed: at most" in str(info.value)

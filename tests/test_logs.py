@@ -145,3 +145,119 @@ def test_read_input_and_samples(tmp_path: Path) -> None:
     log = log_from_samples(samples)
     np.testing.assert_array_equal(log.u, t * 6)  # the applied u, not the command
     np.testing.assert_array_equal(log.head_acc, t * 4)
+
+
+HEADER = ",".join(LOG_COLUMNS)
+
+
+@pytest.mark.parametrize(
+    "prefix", ["", "# exported by a spreadsheet\n"], ids=["header first", "comment first"]
+)
+def test_a_byte_order_mark_is_accepted(prefix: str, tmp_path: Path) -> None:
+    log = sample_log()
+    write_log(tmp_path / "plain.csv", log)
+    text = (tmp_path / "plain.csv").read_text()
+    (tmp_path / "bom.csv").write_bytes(b"\xef\xbb\xbf" + (prefix + text).encode())
+    back = read_log(tmp_path / "bom.csv")
+    for name in LOG_COLUMNS:
+        np.testing.assert_array_equal(getattr(back, name), getattr(log, name))
+    (tmp_path / "plan.csv").write_bytes(b"\xef\xbb\xbft,u\n0,1\n0.5,2\n")
+    t, u = read_input(tmp_path / "plan.csv")
+    np.testing.assert_array_equal(t, [0.0, 0.5])
+    np.testing.assert_array_equal(u, [1.0, 2.0])
+
+
+@pytest.mark.parametrize(
+    ("content", "text"),
+    [
+        ((HEADER + "\n0,0,0,0,0\n").encode("utf-16"), "is a binary file"),  # NUL bytes
+        (HEADER.encode() + b"\n0,0,0,0,\xe9\n", "is not UTF-8 text (byte 0xe9 at offset"),
+        (bytes(range(256)) * 4, "is a binary file"),
+        (b"\x89PNG\r\n\x1a\n" + bytes(100), "is a binary file"),
+        ("t;u\n1;2\n".encode("latin-1") + b"\xff\xfe", "is not UTF-8 text"),
+    ],
+    ids=["utf-16", "latin-1 letter", "all bytes", "png", "trailing bytes"],
+)
+def test_binary_and_non_utf8_files_are_one_config_error(
+    content: bytes, text: str, tmp_path: Path
+) -> None:
+    from scanvib.errors import ConfigError
+
+    path = tmp_path / "bad.csv"
+    path.write_bytes(content)
+    for reader in (read_log, read_input):
+        with pytest.raises(ConfigError) as info:
+            reader(path)
+        assert text in str(info.value) and "\n" not in str(info.value)
+        assert isinstance(info.value, LogError)
+
+
+@pytest.mark.parametrize(
+    ("row", "column", "allowed"),
+    [
+        ("0.010,1e300,0,0.1,0.2", "'u' = 1e300", "|u| <= 1e+06 input units"),
+        ("0.010,0,0,0.1,1e308", "'head_acc' = 1e308", "|head_acc| <= 100000 m/s²"),
+        ("0.010,0,-1e3,0.1,0.2", "'drive_vel' = -1e3", "|drive_vel| <= 100 m/s"),
+        ("0.010,0,0,-2e5,0.2", "'drive_acc' = -2e5", "|drive_acc| <= 100000 m/s²"),
+        ("1e8,0,0,0.1,0.2", "'t' = 1e8", "|t| <= 1e+07 s"),
+    ],
+)
+def test_values_outside_the_physical_range_are_refused(
+    row: str, column: str, allowed: str, tmp_path: Path
+) -> None:
+    path = write(tmp_path / "bad.csv", HEADER, [*GOOD[:10], row, *GOOD[11:]])
+    with pytest.raises(LogError) as info:
+        read_log(path)
+    message = str(info.value)
+    assert f"row 11, column {column} is out of range; allowed: {allowed}" in message
+    assert "\n" not in message
+
+
+def test_the_range_limits_are_inclusive_and_apply_to_input_files(tmp_path: Path) -> None:
+    rows = [*GOOD[:10], "0.010,-1e6,100,1e5,-1e5", *GOOD[11:]]
+    log = read_log(write(tmp_path / "edge.csv", HEADER, rows))
+    assert log.u[10] == -1e6 and log.drive_vel[10] == 100.0 and log.head_acc[10] == -1e5
+    path = write(tmp_path / "plan.csv", "t,u", ["0,0", "0.001,2e6"])
+    with pytest.raises(LogError, match=r"row 2, column 'u' = 2e6 is out of range"):
+        read_input(path)
+
+
+def test_files_that_are_not_regular_or_too_big_are_refused_before_reading(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from scanvib.errors import ParameterError
+
+    with pytest.raises(LogError, match="is not a regular file"):
+        read_log(tmp_path)  # a folder
+    with pytest.raises(LogError, match="'/dev/zero' is not a regular file"):
+        read_log("/dev/zero")  # endless: must not be read at all
+    path = write(tmp_path / "big.csv", HEADER, GOOD)
+    size = path.stat().st_size
+    monkeypatch.setenv("SCANVIB_MEMORY_LIMIT", str(10 * size))  # < 16 bytes per file byte
+
+    def no_reading(self: Path) -> bytes:
+        raise AssertionError("the file was read before its size was checked")
+
+    monkeypatch.setattr(Path, "read_bytes", no_reading)
+    with pytest.raises(ParameterError) as info:
+        read_log(path)
+    message = str(info.value)
+    assert f"log {str(path)!r} ({size / 1e3:.3g} kB) is too large" in message
+    assert "allowed: a file of at most" in message and "\n" not in message
+    monkeypatch.undo()
+    assert read_log(path).n == len(GOOD)
+
+
+@pytest.mark.parametrize(
+    ("step", "ok"), [(1e-9, False), (1e-6, False), (1e-5, True), (0.1, True), (0.2, False)]
+)
+def test_check_rate_bounds(step: float, ok: bool) -> None:
+    from scanvib.logs import check_rate
+
+    if ok:
+        check_rate(1.0 / step, "log 'x.csv'")
+        return
+    with pytest.raises(LogError) as info:
+        check_rate(1.0 / step, "log 'x.csv'")
+    assert f"log 'x.csv' is sampled at {1.0 / step:.6g} Hz, out of range" in str(info.value)
+    assert "allowed: 10 Hz to 100000 Hz" in str(info.value)

@@ -63,7 +63,7 @@ def test_steady_state_speed_error_matches_formula(paper: Config, beta: float, li
     config = config.with_values("simulation", duration=20.0, save_every=100)
     m = compute_metrics(simulate(config))
     a, v = paper.plant.ct_mt, paper.reference.speed
-    expected = -a / (beta + a) * v  # EQUATIONS.md, inconsistency 2
+    expected = -a / (beta + a) * v  # docs/model.md, "No integral action"
     assert m["speed_error_final"] == pytest.approx(expected, rel=1e-6)
 
 
@@ -85,3 +85,93 @@ def test_study_reports_every_claim_as_holding(paper: Config) -> None:
     # Inconsistency 1: u = 29.2 drives towards 29.2 m/s, nowhere near 0.05 m/s.
     assert lit["speed_error_final"] + paper.reference.speed > 100 * paper.reference.speed
     assert math.isfinite(study.metrics["beta_160_ff"]["vib_rms"])
+
+
+# --- issue 11: settings the study sets, sizes checked before any run ----------------------
+
+
+def _runs_of(base: Config) -> list:
+    from scanvib.effect import effective_dict
+    from scanvib.paper import paper_runs
+
+    # What each run is, as params.json records it: the fields that take effect.
+    return [(r.name, effective_dict(r.config)) for r in paper_runs(base)]
+
+
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [
+        ("controller.kind", "passive"),
+        ("controller.beta", 1e12),
+        ("controller.feedforward", True),
+        ("controller.passive_input", 3.0),
+    ],
+)
+def test_study_sets_keys_have_no_effect_on_any_run(paper: Config, key: str, value: object) -> None:
+    from scanvib.paper import STUDY_SETS
+
+    assert key in STUDY_SETS
+    section, name = key.split(".")
+    assert _runs_of(paper.with_values(section, **{name: value})) == _runs_of(paper)
+
+
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [("controller.alpha", 30.0), ("controller.T", 0.2), ("simulation.duration", 4.0),
+     ("plant.d", 0.5)],
+)  # fmt: skip
+def test_other_keys_reach_the_runs(paper: Config, key: str, value: float) -> None:
+    from scanvib.paper import STUDY_SETS
+
+    assert key not in STUDY_SETS
+    section, name = key.split(".")
+    assert _runs_of(paper.with_values(section, **{name: value})) != _runs_of(paper)
+
+
+def test_paper_beta_is_refused_not_ignored(tmp_path, capsys: pytest.CaptureFixture[str]) -> None:
+    from cli_run import run
+
+    out = tmp_path / "p"
+    code, stdout, err = run(capsys, "paper", "--beta", "1e12", "--out", str(out))
+    assert code == 2 and stdout == ""
+    assert err.count("\n") == 1 and "controller.beta = 1e+12 has no effect" in err, err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    ("flags", "named"),
+    [
+        (("--duration", "1e6"), "simulation.duration = 1e+06 s"),
+        (("--dt", "1e-9"), "simulation.dt = 1e-09 s"),
+    ],
+)
+def test_oversized_study_is_refused_before_any_run(
+    tmp_path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, flags, named
+) -> None:
+    import scanvib.paper as paper_module
+    from cli_run import run
+
+    def refuse(*args, **kwargs):  # type: ignore[no-untyped-def]
+        raise AssertionError("a run started before the size check")
+
+    monkeypatch.setattr(paper_module, "simulate", refuse)
+    out = tmp_path / "p"
+    code, _, err = run(capsys, "paper", *flags, "--out", str(out))
+    assert code == 2
+    assert err.count("\n") == 1 and named in err and "limit" in err, err
+    assert not out.exists()
+
+
+def test_study_cost_is_the_sum_of_its_runs(paper: Config, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Six runs of the base duration and the 60 s long run, at the RK4 step cost."""
+    from scanvib.budget import SECONDS_PER_RK4_STEP
+    from scanvib.errors import ParameterError
+    from scanvib.paper import LONG_RUN, check_study
+
+    dt = paper.simulation.dt
+    seconds = (6 * paper.simulation.duration + LONG_RUN) / dt * SECONDS_PER_RK4_STEP
+    monkeypatch.setenv("SCANVIB_TIME_LIMIT", str(1.02 * seconds))
+    check_study(paper)
+    monkeypatch.setenv("SCANVIB_TIME_LIMIT", str(0.98 * seconds))
+    with pytest.raises(ParameterError, match="the paper study"):
+        check_study(paper)

@@ -86,3 +86,120 @@ def test_cli_replay_with_column_mapping(tmp_path: Path, capsys: pytest.CaptureFi
     code = main(["replay", str(tmp_path / "renamed.csv"), "--out", str(out)])
     err = capsys.readouterr().err
     assert code == 2 and "has no column 't'" in err and err.count("\n") == 1
+
+
+@pytest.fixture(scope="module")
+def calibrated_run() -> tuple:
+    """A closed-loop mems run whose controller calibrated its offsets before the log starts."""
+    config = PRESETS["mems"].with_values("simulation", duration=1.5)
+    result = simulate(config)
+    return config, result, log_from_samples(result.samples)
+
+
+def test_offsets_given_explicitly_reproduce_the_calibrated_controller(
+    calibrated_run: tuple,
+) -> None:
+    from scanvib.sensors import build
+
+    config, result, log = calibrated_run
+    assert log.u[1] != log.u[0]  # the log has no standstill: the calibration was before it
+    offsets = build(config.sensors, 1000.0, config.simulation.duration).offsets
+    warnings: list[str] = []
+    table, summary = replay(config, log, warn=warnings.append, offsets=tuple(offsets))
+    np.testing.assert_array_equal(table[:, REPLAY_COLUMNS.index("u")], result.samples[:, 5])
+    assert summary["offsets_m_s2"] == {"drive": offsets[0], "head": offsets[1]}
+    assert summary["offsets_source"] == "argument" and warnings == []
+    rel = table[:, REPLAY_COLUMNS.index("rel_acc")]
+    np.testing.assert_array_equal(rel, (log.head_acc - offsets[1]) - (log.drive_acc - offsets[0]))
+
+
+def test_no_standstill_warns_and_takes_the_configured_offsets(calibrated_run: tuple) -> None:
+    config, result, log = calibrated_run
+    warnings: list[str] = []
+    _, summary = replay(config, log, warn=warnings.append)
+    bias = (config.sensors.drive_acc_bias, config.sensors.head_acc_bias)
+    assert summary["offsets_m_s2"] == {"drive": bias[0], "head": bias[1]}
+    assert summary["offsets_source"] == "configuration"
+    assert len(warnings) == 1 and "does not start with a standstill" in warnings[0]
+    assert f"sensors.drive_acc_bias = {bias[0]:g}" in warnings[0]
+    assert "--offsets DRIVE,HEAD" in warnings[0] and "\n" not in warnings[0]
+    recorded = float(np.max(np.abs(result.samples[:, 5])))
+    # the configured offsets are within the calibration noise of the simulator's: the replayed
+    # commands stay of the recorded size, where zero offsets make them hundreds of times larger
+    assert summary["u_peak"] < 3.0 * recorded
+    _, zero = replay(config, log, offsets=(0.0, 0.0))
+    assert zero["u_peak"] > 50.0 * recorded
+
+
+def test_no_standstill_and_no_configured_offsets_warns_that_none_are_removed() -> None:
+    n = 400
+    t = np.arange(n) * 1e-3
+    from scanvib.logs import Log
+
+    u = np.linspace(0.0, 0.2, n)  # moves from the first sample
+    log = Log(t, u, np.zeros(n), np.full(n, 0.3), np.full(n, -0.1), source="r.csv")
+    warnings: list[str] = []
+    _, summary = replay(PRESETS["paper"].with_values("controller", sample_rate=1000.0), log,
+                        warn=warnings.append)  # fmt: skip
+    assert summary["offsets_m_s2"] == {"drive": 0.0, "head": 0.0}
+    assert len(warnings) == 1 and "log 'r.csv' does not start with a standstill" in warnings[0]
+    assert "no accelerometer offset is removed" in warnings[0]
+
+
+def test_explicit_offsets_take_precedence_over_the_standstill() -> None:
+    from scanvib.logs import Log
+
+    n = 3000
+    t = np.arange(n) * 1e-3
+    u = np.where(t >= 1.0, 0.1, 0.0)
+    log = Log(t, u, np.zeros(n), np.full(n, 0.3), np.full(n, -0.2))
+    warnings: list[str] = []
+    config = PRESETS["mems"].with_values("controller", stuck_samples=0)  # readings are constant
+    _, summary = replay(config, log, warn=warnings.append, offsets=(0.25, -0.5))
+    assert summary["offsets_m_s2"] == {"drive": 0.25, "head": -0.5} and warnings == []
+    _, summary = replay(config, log, warn=warnings.append)
+    assert summary["offsets_m_s2"]["drive"] == pytest.approx(0.3, rel=1e-12)
+    assert summary["offsets_m_s2"]["head"] == pytest.approx(-0.2, rel=1e-12)
+    assert summary["offsets_source"] == "standstill" and warnings == []
+
+
+def test_a_log_quieter_than_its_sensors_turns_the_stuck_check_off() -> None:
+    """Constant readings under the noisy mems model would all look stuck: warned, not flagged."""
+    from scanvib.logs import Log
+
+    n = 2000
+    t = np.arange(n) * 1e-3
+    log = Log(t, np.where(t >= 0.6, 0.1, 0.0), np.zeros(n), np.full(n, 0.3), np.full(n, -0.2))
+    warnings: list[str] = []
+    _, summary = replay(PRESETS["mems"], log, warn=warnings.append)
+    assert summary["fault_fraction"] == 0.0
+    assert len(warnings) == 1 and "repeat exactly in 100% of the samples" in warnings[0]
+    # The same log with the check forced on (as before) is flagged from the 25th repeat on.
+    from scanvib.replay import replay_design
+
+    ctrl = replay_design(PRESETS["mems"], 1000.0)
+    flags = []
+    for k in range(n):
+        ctrl.step(0.0, 0.3, -0.2, 0.05)
+        flags.append(ctrl.fault)
+    assert any(flags)
+
+
+@pytest.mark.parametrize(
+    ("offsets", "text"),
+    [
+        ((float("nan"), 0.0), "replay offsets drive = nan m/s² is out of range"),
+        ((0.0, float("inf")), "replay offsets head = inf m/s² is out of range"),
+        ((0.0, 2e5), "replay offsets head = 200000.0 m/s² is out of range"),
+        ((1.0,), "replay offsets = (1.0,) is invalid"),
+        (("a", "b"), "replay offsets = ('a', 'b') is invalid"),
+        ((1.0, 2.0, 3.0), "replay offsets = (1.0, 2.0, 3.0) is invalid"),
+    ],
+)
+def test_bad_offsets_are_one_line(offsets: tuple, text: str, calibrated_run: tuple) -> None:
+    from scanvib.errors import ParameterError
+
+    config, _, log = calibrated_run
+    with pytest.raises(ParameterError) as info:
+        replay(config, log, offsets=offsets)
+    assert str(info.value).startswith(text) and "\n" not in str(info.value)

@@ -125,9 +125,19 @@ def test_fraction_stable_matches_a_recount_of_the_table(  # type: ignore[no-unty
 
 def test_a_far_mismatched_loop_is_flagged_unstable(base) -> None:  # type: ignore[no-untyped-def]
     # b_t/m_t at 4 × the design: the loop limit-cycles against the saturation.
+    from scanvib.hybrid import simulate_sampled
+    from scanvib.sampled import design_from_config
+
     nominal = compute_metrics(simulate(base))["vib_rms"]
-    far, _ = simulate_mismatched(base, dataclasses.replace(base.plant, bt_mt=4 * 0.55))
+    plant = dataclasses.replace(base.plant, bt_mt=4 * 0.55)
+    # Run anyway (past the simulator's pre-run check), it vibrates far above the nominal ...
+    truth = dataclasses.replace(base, plant=plant)
+    far = simulate_sampled(truth, design=design_from_config(base), check_loop=False)
     assert compute_metrics(far)["vib_rms"] > 3.0 * nominal
+    # ... and the study takes it as a failed run: refused as unstable before it starts.
+    result, failed_at = simulate_mismatched(base, plant)
+    assert result is None and failed_at == 0.0
+    assert not classify(failed_at, math.nan, math.nan, math.nan)
 
 
 def test_the_controller_stays_designed_on_the_nominal_plant(base) -> None:  # type: ignore[no-untyped-def]
@@ -197,3 +207,89 @@ def test_cli_bad_input_is_one_line_and_writes_nothing(
     assert err.count("\n") == 1 and err.startswith("scanvib"), err
     assert stdout == ""
     assert not out.exists()
+
+
+# --- issue 11: the seed the study draws, sizes checked before any run ---------------------
+
+
+def test_sensor_seed_of_each_run_is_drawn_not_the_users(
+    base, monkeypatch: pytest.MonkeyPatch
+) -> None:  # type: ignore[no-untyped-def]
+    """sensors.seed reaches only the nominal run: every Monte Carlo run gets a drawn one."""
+    import scanvib.robustness as rob
+
+    assert frozenset({"sensors.seed"}) == rob.STUDY_SETS
+    seen: list[int] = []
+
+    def record(nominal, plant):  # type: ignore[no-untyped-def]
+        seen.append(nominal.sensors.seed)
+        return None, 1.0  # "diverged at 1 s": nothing is simulated
+
+    monkeypatch.setattr(rob, "simulate_mismatched", record)
+    for user_seed in (0, 12345):
+        rob.run_robustness(base.with_values("sensors", seed=user_seed), runs=3, seed=4, workers=1)
+    _, drawn = rob.draw(3, rob.DEFAULT_SPREAD, 4)
+    assert seen == [int(s) for s in drawn] * 2  # the same draws, whatever sensors.seed is
+
+
+@pytest.mark.parametrize(
+    ("flags", "named"),
+    [
+        (("--runs", "1000000000"), "runs = 1000000000"),
+        (("--duration", "1e7"), "simulation.duration = 1e+07 s"),
+    ],
+)
+def test_oversized_study_is_refused_before_any_run(
+    capsys: pytest.CaptureFixture[str],
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    flags: tuple[str, ...],
+    named: str,
+) -> None:
+    import scanvib.robustness as rob
+
+    def refuse(*args, **kwargs):  # type: ignore[no-untyped-def]
+        raise AssertionError("a run started before the size check")
+
+    monkeypatch.setattr(rob, "simulate", refuse)
+    monkeypatch.setattr(rob, "simulate_mismatched", refuse)
+    out = tmp_path / "never"
+    code, stdout, err = run(capsys, "robustness", "--out", str(out), *flags)
+    assert code == 2 and stdout == ""
+    assert err.count("\n") == 1 and named in err and "too large" in err, err
+    assert not out.exists()
+
+
+def test_study_time_is_runs_plus_the_nominal(base, monkeypatch: pytest.MonkeyPatch) -> None:  # type: ignore[no-untyped-def]
+    from scanvib.budget import run_cost
+    from scanvib.errors import ParameterError
+    from scanvib.robustness import check_options
+
+    seconds = 301 * run_cost(base)[1]  # 300 runs and the nominal one
+    monkeypatch.setenv("SCANVIB_TIME_LIMIT", str(1.02 * seconds))
+    check_options(300, 0.3, 0, 1, base)
+    monkeypatch.setenv("SCANVIB_TIME_LIMIT", str(0.98 * seconds))
+    with pytest.raises(ParameterError, match="runs = 300 is too large"):
+        check_options(300, 0.3, 0, 1, base)
+
+
+def test_study_where_every_run_failed_writes_without_raw_warnings(base, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """Empty histograms used to make matplotlib warn 'No artists with labels' on stderr."""
+    import warnings
+
+    from scanvib.robustness import Robustness, summary, write_robustness
+
+    table = np.full((4, len(COLUMNS)), np.nan)
+    table[:, COLUMNS.index("run")] = np.arange(4)
+    table[:, COLUMNS.index("sensor_seed")] = 1.0
+    table[:, COLUMNS.index("diverged_at")] = 0.0  # all refused as unstable
+    table[:, COLUMNS.index("stable")] = 0.0
+    nominal = {"vib_rms": math.nan, "speed_error_final": math.nan, "speed_error_mean": math.nan,
+               "growth": math.nan}  # fmt: skip
+    study = Robustness(base, 0.3, 0, table, nominal)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        written = write_robustness(study, tmp_path / "r")
+    assert all(p.exists() for p in written)
+    assert summary(study)["diverged"] == 4
+    assert "4 failed" in (tmp_path / "r" / "report.md").read_text(encoding="utf-8")

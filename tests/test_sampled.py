@@ -14,7 +14,7 @@ from scanvib.simulate import simulate
 
 
 def hand_matrices(config: Config) -> tuple[np.ndarray, np.ndarray]:
-    """Controller + reference matrices written out from EQUATIONS.md.
+    """Controller + reference matrices written out by hand from docs/model.md (section 8).
 
     State [q₁, q₂, u, v_td, v̇_td, b̂]; inputs [ẋ_t, ẍ_t, ẍ_s, V_cmd] with the
     relative acceleration x̃̈_s = ẍ_s - ẍ_t formed from the two accelerometers.

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -56,3 +57,51 @@ def test_disabled_sensors_are_ideal_even_with_a_calibration_configured() -> None
     off = SensorParams(**{**MEMS_SENSORS.to_dict(), "enabled": False})
     model = sensors.build(off, 1000.0, 1.0)
     assert not model.enabled and np.array_equal(model.offsets, np.zeros(2))
+
+
+@pytest.mark.parametrize("ratio", [0.3, 1.0, 3.0, 50.0])
+def test_repeat_probability_matches_a_monte_carlo_draw(ratio: float) -> None:
+    """Two readings of one acceleration at a bin centre (the worst case) agree this often."""
+    lsb, sigma = 0.01, 0.01 * ratio
+    rng = np.random.default_rng(7)
+    n = 400_000
+    a = 0.0  # a bin centre
+    first = np.round((a + sigma * rng.standard_normal(n)) / lsb)
+    second = np.round((a + sigma * rng.standard_normal(n)) / lsb)
+    observed = float(np.mean(first == second))
+    assert sensors.repeat_probability(sigma, lsb) == pytest.approx(observed, rel=0.02, abs=2e-4)
+    assert sensors.repeat_probability(0.0, lsb) == 1.0
+    assert sensors.repeat_probability(sigma, 0.0) == 0.0
+
+
+def test_stuck_threshold_takes_effect_only_where_a_repeat_means_stuck() -> None:
+    rate = 1000.0
+    assert sensors.stuck_threshold(MEMS_SENSORS, rate, 25) == 25  # noisy: as set
+    assert sensors.stuck_threshold(MEMS_SENSORS, rate, 0) == 0  # off
+    ideal = SensorParams()  # enabled = false: exact repeats are normal
+    assert sensors.stuck_threshold(ideal, rate, 25) == 0
+    quiet_head = dataclasses.replace(MEMS_SENSORS, head_acc_noise=0.0)
+    assert sensors.stuck_threshold(quiet_head, rate, 25) == 0
+    coarse = dataclasses.replace(MEMS_SENSORS, drive_acc_lsb=0.5, head_acc_lsb=0.5)
+    assert sensors.stuck_threshold(coarse, rate, 25) == 0  # σ = 0.088 ≪ lsb: p ≥ 1/2
+    # σ/lsb = 1: p ≈ 0.271, and at most 1e-3 chance alarms per hour at 1 kHz needs
+    # p^(k-1) ≤ 1e-3 / 3.6e6, i.e. k - 1 ≥ 17.2 (ln 2.78e-10 / ln 0.271 = 16.9 → 17).
+    sigma = sensors.noise_std(MEMS_SENSORS.drive_acc_noise, rate)
+    even = dataclasses.replace(MEMS_SENSORS, drive_acc_lsb=sigma, head_acc_lsb=sigma)
+    p = sensors.repeat_probability(sigma, sigma)
+    k_min = 1 + math.ceil(math.log(1e-3 / 3.6e6) / math.log(p))
+    assert 15 <= k_min <= 20
+    assert sensors.stuck_threshold(even, rate, 3) == k_min  # raised to what can work
+    assert sensors.stuck_threshold(even, rate, 40) == 40
+    slow = dataclasses.replace(MEMS_SENSORS, drive_acc_rate=100.0)  # held 10 samples
+    assert sensors.stuck_threshold(slow, rate, 25) == 250
+
+
+def test_clip_levels_are_the_clipped_readings() -> None:
+    levels = sensors.clip_levels(MEMS_SENSORS)
+    m = MEMS_SENSORS
+    pairs = ((m.drive_acc_range, m.drive_acc_lsb), (m.head_acc_range, m.head_acc_lsb))
+    for i, (full, lsb) in enumerate(pairs):
+        assert levels[i] == abs(read_accelerometer(1e3, 0.0, 0.0, 0.0, lsb, full))
+        assert levels[i] == abs(read_accelerometer(-1e3, 0.0, 0.0, 0.0, lsb, full))
+    assert np.all(np.isinf(sensors.clip_levels(SensorParams())))

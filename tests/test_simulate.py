@@ -1,8 +1,8 @@
 """The simulator against independent solutions.
 
 The linear closed loop (dead zone off) is written out here by hand from
-EQUATIONS.md, not taken from the package, and solved exactly with the matrix
-exponential.
+docs/model.md (Eqs. 1, 2, 5, 10-12, 17), not taken from the package, and solved
+exactly with the matrix exponential.
 """
 
 from __future__ import annotations

@@ -96,11 +96,14 @@ def test_unstable_map_points_diverge_in_a_linear_simulation() -> None:
     j, i = np.unravel_index(np.argmax(m.max_real), m.max_real.shape)
     assert m.max_real[j, i] > 1.0  # (α = 400, T = 0.01): clearly unstable
     design = PAPER.with_values("controller", alpha=grid_a.values[i], T=grid_t.values[j])
-    # It leaves the divergence bound of the simulator ...
-    with pytest.raises(SimulationError, match="diverged"):
+    # The simulator refuses it before it starts (its own pre-run check) ...
+    with pytest.raises(SimulationError, match="unstable"):
         simulate(_linear(design, 10.0))
+    # ... and, run anyway, it leaves the divergence bound ...
+    with pytest.raises(SimulationError, match="diverged"):
+        simulate(_linear(design, 10.0), check_loop=False)
     # ... and its envelope grows at the rate the map predicts.
-    res = simulate(_linear(design, 5.0, divergence_bound=1e40))
+    res = simulate(_linear(design, 5.0, divergence_bound=1e40), check_loop=False)
     rate = _growth_rate(res.t, res["rel_acc"], 1.0, 5.0, 0.25)
     assert rate == pytest.approx(m.max_real[j, i], rel=0.02)
 
@@ -109,8 +112,9 @@ def test_weakly_unstable_alpha_beta_point_grows_at_the_predicted_rate() -> None:
     m = stability_map(PAPER, parse_grid("alpha", "1000:1000:1"), parse_grid("beta", "160:160:1"))
     sigma = float(m.max_real[0, 0])
     assert 0.2 < sigma < 2.0
-    res = simulate(
-        _linear(PAPER.with_values("controller", alpha=1000.0), 12.0, divergence_bound=1e40)
+    res = simulate(  # an instability study: past the simulator's pre-run check
+        _linear(PAPER.with_values("controller", alpha=1000.0), 12.0, divergence_bound=1e40),
+        check_loop=False,
     )
     rate = _growth_rate(res.t, res["rel_acc"], 2.0, 12.0, 2 * np.pi / 7.5)
     assert rate == pytest.approx(sigma, rel=0.02)
@@ -140,3 +144,30 @@ def test_stability_boundary_of_the_paper_design() -> None:
     assert stability_boundary(PAPER, "beta", 1.0, 1e5) is None
     t_min = stability_boundary(PAPER, "T", -1.0, 1e-4)
     assert t_min is not None and t_min < PAPER.controller.T
+
+
+@pytest.mark.parametrize(
+    ("name", "text", "message"),
+    [
+        ("alpha", "0:1e300:5", "alpha grid stop = 1e+300 is out of range; allowed: <= 1e+09"),
+        ("T", "1e-300:1:5:log", "T grid start = 1e-300 is out of range for a log grid"),
+        ("beta", "1:1e10:4:log", "beta grid stop = 1e+10 is out of range"),
+    ],
+)
+def test_grids_beyond_what_the_model_and_a_log_axis_hold_are_refused(
+    name: str, text: str, message: str
+) -> None:
+    """Such grids used to end in an OverflowError inside numpy or matplotlib."""
+    with pytest.raises(ParameterError, match=message.replace("+", r"\+")):
+        parse_grid(name, text)
+    with pytest.raises(ParameterError, match="out of range"):
+        grid_from_values(name, [1.0, 1e12])
+
+
+def test_widest_allowed_grid_maps_without_raw_warnings() -> None:
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        m = stability_map(PAPER, parse_grid("alpha", "0:1e9:3"), parse_grid("T", "1e-9:1e9:3:log"))
+    assert m.max_real.shape == (3, 3)

@@ -14,7 +14,9 @@ from hypothesis.extra.numpy import arrays
 from scanvib.errors import ConfigError, ParameterError
 from scanvib.params import SurfaceParams
 from scanvib.surface import (
+    MARGIN,
     MAX_POINTS,
+    PER_WAVELENGTH,
     disturbance_table,
     height_profile,
     load_profile_csv,
@@ -99,11 +101,34 @@ def test_table_is_read_only() -> None:
     np.testing.assert_allclose(table.x, height_profile(SurfaceParams(profile="sine"))[0])
 
 
-def test_too_fine_a_profile_is_coarsened_with_a_warning() -> None:
-    p = SurfaceParams(profile="sine", wavelength=1e-5, length=1.0)  # would need 7e6 points
-    with pytest.warns(RuntimeWarning, match="under-resolved"):
-        x, _ = height_profile(p)
-    assert x.size == MAX_POINTS
+@pytest.mark.parametrize(
+    ("kind", "field", "value"),
+    [
+        ("sine", "wavelength", 1e-5),  # 64 points a wavelength over 1.1 m: 7e6 points
+        ("random", "correlation_length", 2e-6),  # 16 a correlation length: 8.8e6
+        ("bumps", "bump_width", 1e-5),  # 32 a seam: 3.5e6
+    ],
+)
+def test_too_fine_a_profile_is_refused_not_coarsened(kind: str, field: str, value: float) -> None:
+    """A profile finer than MAX_POINTS can tabulate is refused (it used to be coarsened
+    with a raw RuntimeWarning, so the features asked for were not simulated)."""
+    import warnings
+
+    p = SurfaceParams(profile=kind, length=1.0, **{field: value})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no raw warning either
+        with pytest.raises(ParameterError, match=f"surface.{field} = {value:g} m is too fine"):
+            height_profile(p)
+
+
+def test_finest_allowed_profile_fits_in_max_points() -> None:
+    span = 1.0 * (1 + 2 * MARGIN)
+    finest = span / (MAX_POINTS - 1) * PER_WAVELENGTH  # the bound the message gives
+    wavelength = finest * 1.0001
+    x, _ = height_profile(SurfaceParams(profile="sine", wavelength=wavelength, length=1.0))
+    assert x.size == math.ceil(span / (wavelength / PER_WAVELENGTH)) + 1 <= MAX_POINTS
+    with pytest.raises(ParameterError, match=f">= {finest:.3g} m"):
+        height_profile(SurfaceParams(profile="sine", wavelength=finest * 0.99, length=1.0))
 
 
 # --- sine -----------------------------------------------------------------------------

@@ -79,11 +79,11 @@ def test_mls_is_maximal_and_balanced() -> None:
         ({"u_max": 0.0}, "testplan u_max = 0.0 is out of range"),
         ({"u_max": float("nan")}, "testplan u_max = nan"),
         ({"speed_max": -1.0}, "testplan speed_max = -1.0"),
-        ({"duration": 5.0}, "testplan duration = 5.0 is out of range"),
+        ({"duration": 5.0}, "testplan duration = 5 s is too short for this plan; allowed: >="),
         ({"band": (30.0, 2.0)}, "band = 30:2 Hz is out of range"),
         ({"band": (1.0, 400.0)}, "f2 <= rate/4 = 250 Hz"),
         ({"acc_max": 0.0}, "testplan acc_max = 0.0"),
-        ({"duration": 10.0, "speed_max": 2.0}, "is too short for these limits"),
+        ({"duration": 10.0, "speed_max": 2.0}, "is too short for this plan"),
     ],
 )
 def test_bad_plan_arguments(kwargs: dict, text: str) -> None:
@@ -193,3 +193,95 @@ def test_cli_testplan_usage_errors(tmp_path: Path, capsys: pytest.CaptureFixture
         main(["testplan", "--out", str(tmp_path / "p.csv")])
     assert info.value.code == 2 and "--u-max" in capsys.readouterr().err
     assert not (tmp_path / "p.csv").exists()
+
+
+@pytest.mark.parametrize("rate", [0, 0.0, -5.0, float("nan"), float("inf"), 1e9, 100001.0])
+def test_one_rule_for_the_rate(rate: float) -> None:
+    with pytest.raises(ParameterError) as info:
+        make_plan(RIG, u_max=3.0, speed_max=0.08, rate=rate)
+    assert str(info.value) == (
+        f"testplan rate = {rate!r} is out of range; allowed: > 0 and <= 100000 Hz"
+    )
+
+
+def test_rate_defaults_to_the_controller_only_when_not_given() -> None:
+    plan = make_plan(RIG.with_values("controller", sample_rate=500.0), u_max=3.0,
+                     speed_max=0.08, duration=20.0, band=(2.0, 30.0))  # fmt: skip
+    assert plan.limits["rate_hz"] == 500.0 and plan.t[1] == pytest.approx(2e-3)
+    continuous = replace(PRESETS["paper"], plant=RIG.plant)
+    assert continuous.controller.sample_rate == 0.0
+    plan = make_plan(continuous, u_max=3.0, speed_max=0.08, duration=20.0, band=(2.0, 30.0))
+    assert plan.limits["rate_hz"] == 1000.0
+
+
+@pytest.mark.parametrize(
+    ("duration", "rate"), [(1e7, 1000.0), (1e6, 1000.0), (1e5, 1e5), (3e4, 1e5)]
+)
+def test_plan_size_is_checked_before_allocation(duration: float, rate: float) -> None:
+    import time
+
+    start = time.perf_counter()
+    with pytest.raises(ParameterError) as info:
+        make_plan(RIG, u_max=3.0, speed_max=0.08, duration=duration, rate=rate)
+    assert time.perf_counter() - start < 1.0
+    message = str(info.value)
+    assert message.startswith(f"testplan duration = {duration:g} s at rate = {rate:g} Hz")
+    assert "is too large" in message and "allowed: duration × rate <=" in message
+    assert f"({duration * rate:.3g} samples)" in message
+
+
+def test_duration_beyond_a_readable_log_is_refused() -> None:
+    with pytest.raises(ParameterError) as info:
+        make_plan(RIG, u_max=3.0, speed_max=0.08, duration=2e7)
+    assert str(info.value) == (
+        "testplan duration = 20000000.0 is out of range; allowed: > 0 and <= 1e+07 s"
+    )
+
+
+@pytest.mark.parametrize(
+    "limits",
+    [
+        {"u_max": 3.0, "speed_max": 0.08},
+        {"u_max": 1.0, "speed_max": 0.5},
+        {"u_max": 0.5, "speed_max": 0.3, "band": (0.5, 5.0), "rate": 37.3},
+        {"u_max": 2.0, "speed_max": 0.2, "rate": 20000.0},
+    ],
+)
+def test_too_short_gives_the_real_minimum_once(limits: dict) -> None:
+    import re
+
+    minima = set()
+    for duration in (1.0, 10.0, 13.2, 14.5, 15.2, 15.3):
+        try:
+            make_plan(RIG, duration=duration, **limits)
+        except ParameterError as exc:
+            text = str(exc)
+            assert text.startswith(f"testplan duration = {duration:g} s is too short for this plan")
+            found = re.search(r"allowed: >= ([0-9.]+) s$", text)
+            assert found, text
+            minima.add(float(found.group(1)))
+    assert len(minima) == 1  # every try names the same minimum
+    shortest = minima.pop()
+    plan = make_plan(RIG, duration=shortest, **limits)  # the minimum itself works
+    assert plan.t.size == round(shortest * plan.limits["rate_hz"])
+    with pytest.raises(ParameterError, match=f"allowed: >= {shortest:g} s"):
+        make_plan(RIG, duration=round(shortest - 0.1, 6), **limits)  # 0.1 s less does not
+
+
+@pytest.mark.parametrize(
+    "text", ["30:2", "5:5", "nan:3", "1:nan", "-1:3", "0:3", "1:inf", "-inf:3", "0.001:3"]
+)
+def test_every_bad_band_is_one_line(text: str) -> None:
+    with pytest.raises(ParameterError) as info:
+        parse_band(text)
+    message = str(info.value)
+    assert "\n" not in message and "is out of range; allowed: 0.01 Hz <= f1 < f2" in message
+
+
+def test_band_above_the_plan_rate_is_one_line() -> None:
+    with pytest.raises(ParameterError) as info:
+        make_plan(RIG, u_max=3.0, speed_max=0.08, rate=100.0, band=parse_band("1:30"))
+    assert str(info.value) == (
+        "testplan band = 1:30 Hz is out of range; allowed: 0.01 Hz <= f1 < f2 <= rate/4 = 25 Hz "
+        "(finite)"
+    )

@@ -216,3 +216,38 @@ def test_weight_parsing() -> None:
     np.testing.assert_array_equal(parse_weight("1,2,3,4", 4, "Q_z"), np.diag([1, 2, 3, 4.0]))
     with pytest.raises(ParameterError, match="Q_z"):
         parse_weight("1,2", 4, "Q_z")
+
+
+@pytest.mark.parametrize(
+    ("q_beta", "q_z", "message"),
+    [
+        ("1e300", None, "Q_beta has eigenvalues 1e\\+300"),
+        (None, "1e-300", "Q_z has eigenvalues 1e-300"),
+        ("1,1e101", None, "allowed: from 1e-100 to 1e\\+100"),
+    ],
+)
+def test_weights_whose_lyapunov_square_is_not_a_number_are_refused(
+    q_beta: str | None, q_z: str | None, message: str
+) -> None:
+    """Q_z = 1e-300 made ρ6 = 0 and Theorem 1 divide by it (a ZeroDivisionError)."""
+    with pytest.raises(ParameterError, match=message):
+        theorem1(
+            PAPER,
+            Q_beta=parse_weight(q_beta, 2, "Q_beta") if q_beta else None,
+            Q_z=parse_weight(q_z, 4, "Q_z") if q_z else None,
+        )
+
+
+@pytest.mark.parametrize("text", ["1e-300:1e300", "1e-7:10", "1:1e10"])
+def test_beta_search_outside_its_limits_is_refused(text: str) -> None:
+    with pytest.raises(ParameterError, match="allowed: 1e-06 <= start < stop <= 1e\\+09"):
+        parse_beta_range(text)
+
+
+def test_extreme_allowed_weights_and_range_give_finite_answers() -> None:
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        res = theorem1(PAPER, Q_beta=1e-100, Q_z=1e100, beta_range=parse_beta_range("1e-6:1e9"))
+    assert all(np.isfinite(v) or v == math.inf for v in res.best_over_scale.values())

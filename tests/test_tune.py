@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import math
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +12,7 @@ import pytest
 from scanvib.analysis import max_real_part
 from scanvib.cli import main
 from scanvib.config import build
+from scanvib.errors import SimulationError
 from scanvib.metrics import compute_metrics
 from scanvib.params import PRESETS, Config
 from scanvib.simulate import simulate
@@ -40,7 +42,10 @@ def worst(config: Config) -> tuple[float, bool]:
     """Worst-case vib_rms over the plants, and whether every constraint holds."""
     rms, ok = [], True
     for c in plants(config):
-        m = compute_metrics(simulate(c))
+        try:
+            m = compute_metrics(simulate(c))
+        except SimulationError:  # a failed run (unstable loop, divergence): infeasible
+            return math.inf, False
         ok &= m["u_max"] <= 0.6 and abs(m["speed_error_final"]) <= 2e-3  # type: ignore[operator]
         ok &= max_real_part(c) <= -3.0
         rms.append(m["vib_rms"])
@@ -147,3 +152,106 @@ def test_each_design_is_judged_by_its_worst_plant() -> None:
     assert judged.speed_error == max(abs(m["speed_error_final"]) for m in metrics)  # type: ignore[arg-type]
     assert judged.pole_real == max(max_real_part(c) for c in configs)
     assert judged.feasible == (judged.u_max <= 0.7)  # the other two limits are loose
+
+
+# --- issue 11: effort checked before any run; settings the search sets; no raw warnings ---
+
+
+@pytest.fixture
+def no_simulation(monkeypatch: pytest.MonkeyPatch) -> None:
+    import scanvib.tune as tune_module
+
+    def refuse(*args, **kwargs):  # type: ignore[no-untyped-def]
+        raise AssertionError("a design was simulated before the effort was checked")
+
+    monkeypatch.setattr(tune_module, "simulate_many", refuse)
+
+
+@pytest.mark.parametrize(
+    ("flags", "named"),
+    [
+        (["--coarse", "100000"], "coarse = 100000 (1000000000000000 designs on 1 plant(s))"),
+        (["--coarse", "3000", *PERTURB], "coarse = 3000 (27000000000 designs on 3 plant(s))"),
+        (["--maxiter", "1000000000"], "maxiter = 1000000000 (4 refinements"),
+        (["--duration", "1e9"], "simulation.duration = 1e+09 s"),
+    ],
+)
+def test_huge_search_is_refused_before_any_run(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    no_simulation: None,
+    flags: list[str],
+    named: str,
+) -> None:
+    out = tmp_path / "design.toml"
+    assert main(["tune", *flags, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and named in err and "limit" in err, err
+    assert not out.exists()
+
+
+def test_search_time_estimate_counts_every_design(monkeypatch: pytest.MonkeyPatch) -> None:
+    """(coarse³ + 1 + (starts + 1)·maxiter) designs × plants × steps × the RK4 step cost."""
+    from scanvib.budget import SECONDS_PER_RK4_STEP
+    from scanvib.errors import ParameterError
+    from scanvib.tune import TuneSpec, check_effort
+
+    base = short(PRESETS["paper"])
+    per_design = (1.5 / 5e-4) * SECONDS_PER_RK4_STEP
+    designs = 10**3 + 1 + 4 * 20
+    monkeypatch.setenv("SCANVIB_TIME_LIMIT", str(1.05 * designs * per_design))
+    check_effort(base, TuneSpec(coarse=10, maxiter=20))
+    monkeypatch.setenv("SCANVIB_TIME_LIMIT", str(0.95 * designs * per_design))
+    with pytest.raises(ParameterError, match="maxiter = 20"):
+        check_effort(base, TuneSpec(coarse=10, maxiter=20))
+    scenarios = ({"plant": {"d": 0.5}},)  # two plants: twice the time
+    monkeypatch.setenv("SCANVIB_TIME_LIMIT", str(1.05 * designs * per_design))
+    with pytest.raises(ParameterError, match="on 2 plant"):
+        check_effort(base, TuneSpec(coarse=10, maxiter=20, scenarios=scenarios))
+
+
+@pytest.mark.parametrize("maxiter", ["1", "2", "4"])
+def test_maxiter_that_cobyla_would_raise_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], no_simulation: None, maxiter: str
+) -> None:
+    """SciPy raises maxiter < 5 to 5 with a raw UserWarning: the setting could not take effect."""
+    out = tmp_path / "design.toml"
+    assert main(["tune", *FAST, "--coarse", "2", "--maxiter", maxiter, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"maxiter = {maxiter} is out of range" in err
+    assert ">= 5" in err and not out.exists()
+
+
+def test_search_leaks_no_raw_warning(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import warnings
+
+    out = tmp_path / "design.toml"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert main(["tune", *FAST, "--coarse", "2", "--maxiter", "5", "--out", str(out)]) == 0
+    assert "warning" not in capsys.readouterr().err.lower()
+
+
+def test_study_sets_are_the_gains_the_search_overrides() -> None:
+    from scanvib.tune import STUDY_SETS, Evaluator, TuneSpec
+
+    assert frozenset({"controller.alpha", "controller.beta", "controller.T"}) == STUDY_SETS
+    design = (12.0, 34.0, 0.25)
+    for key in STUDY_SETS:  # a user's value never reaches a simulated run
+        name = key.split(".")[1]
+        mine = PRESETS["paper"].with_values("controller", **{name: 7.0})
+        a = Evaluator(mine, TuneSpec()).configs(design)
+        b = Evaluator(PRESETS["paper"], TuneSpec()).configs(design)
+        assert a == b
+    other = PRESETS["paper"].with_values("controller", feedforward=True)  # not set by the search
+    assert Evaluator(other, TuneSpec()).configs(design) != Evaluator(
+        PRESETS["paper"], TuneSpec()
+    ).configs(design)
+
+
+def test_user_gain_is_refused_by_tune(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "design.toml"
+    assert main(["tune", *FAST, "--beta", "99", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "controller.beta" in err and "no effect" in err, err
+    assert not out.exists()

@@ -176,7 +176,7 @@ def gs_routh(config: Config) -> RouthVerdict:
 
 
 def companion_matrix(A1: float, A2: float, A3: float, A4: float) -> np.ndarray:
-    """A_z of Eq. (16) as EQUATIONS.md rebuilds it.
+    """A_z of Eq. (16): the companion matrix of Eq. (14) (docs/model.md, section 7).
 
     Ones on the superdiagonal, last row [−A₁, −A₂, −A₃, −A₄]; its
     characteristic polynomial is the quartic of Eq. (14).

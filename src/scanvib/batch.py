@@ -14,9 +14,16 @@ metrics bit for bit. Trajectories are kept only when asked for; otherwise a
 run needs a few kB of scratch plus the scan-window buffer of the detrended
 peak-to-peak (see :mod:`scanvib.metrics`).
 
-A run that diverges does not stop the batch: its ``diverged_at`` is the time
-(s) at which a state left ``simulation.divergence_bound`` and its metrics are
-NaN. Runs that :func:`~scanvib.simulate.simulate` does not integrate with its
+A run that fails does not stop the batch: its metrics are NaN, its
+``diverged_at`` is the time of the failure (s; 0 for a run refused or failed
+before it starts), its ``reason`` a code of
+:data:`scanvib.simulate.REASON_NAMES` and its ``failure`` one line saying why
+(empty for a run that finished). The reasons are those of a single run
+(:func:`scanvib.simulate.preflight` and the divergence bound): the kernel
+screens each run in compiled code (:func:`scanvib.simulate.screen_run`) and
+hands any run the screen cannot decide with a clear margin to
+:func:`~scanvib.simulate.simulate`, so a batch fails exactly the runs that
+single runs fail. Runs that :func:`~scanvib.simulate.simulate` does not integrate with its
 compiled kernel (:func:`~scanvib.simulate.uses_rk4_kernel`; for now those with
 ``simulation.solver = "reference"``) go through ``simulate``, one at a time.
 """
@@ -32,6 +39,7 @@ import numba
 import numpy as np
 from numba import njit, prange
 
+from .budget import check_run
 from .errors import ParameterError, SimulationError
 from .loop import N_OUT, N_PARAMS, N_STATES, initial_state, output_row, pack
 from .metrics import (
@@ -45,7 +53,21 @@ from .metrics import (
 )
 from .params import Config
 from .runs import RunTable
-from .simulate import borrow, is_saved, n_saved, rk4_step, simulate, uses_rk4_kernel
+from .simulate import (
+    DIVERGED,
+    OK,
+    REASON_NAMES,
+    RUNAWAY,
+    UNSTABLE,
+    RunRefusedError,
+    borrow,
+    is_saved,
+    n_saved,
+    rk4_step,
+    screen_run,
+    simulate,
+    uses_rk4_kernel,
+)
 
 __all__ = ["BatchResult", "RunTable", "run_arrays", "simulate_many"]
 
@@ -105,38 +127,57 @@ def _run_one(
     traj: np.ndarray,
     keep: bool,
     out: np.ndarray,
-) -> tuple[int, int]:
-    """One run with its own scratch (the owners of the borrowed views)."""
+) -> tuple[int, int, int]:
+    """One run with its own scratch (the owners of the borrowed views); (fail, rows, reason).
+
+    ``reason`` is :data:`~scanvib.simulate.OK`, ``DIVERGED``, a pre-run failure
+    of :func:`~scanvib.simulate.screen_run` (then nothing is integrated, fail = 0),
+    or -1: the screen could not decide, the caller runs it through ``simulate``.
+    """
+    verdict = screen_run(p, dt)
+    if verdict != OK:
+        out[:] = math.nan
+        return 0, 0, verdict
     n = n_saved(n_steps, save_every)
     y = y0.copy()
     work = np.empty((6, max(N_STATES, N_OUT)))
     acc = np.empty(N_ACC)
     buf_t = np.empty(n)
     buf_x = np.empty(n)
-    return _run_core(
+    fail, rows = _run_core(
         y, p, dt, n_steps, save_every, bound, window_start, speed, work, acc, buf_t, buf_x,
         traj, keep, out,
     )  # fmt: skip
+    return fail, rows, OK if fail < 0 else DIVERGED
 
 
 @njit(parallel=True, cache=True)
-def _batch_parallel(P, Y0, DT, NS, SE, BD, WS, SP, keep, OFF, TRAJ, M, FAIL, ROWS):
+def _batch_parallel(P, Y0, DT, NS, SE, BD, WS, SP, keep, OFF, TRAJ, M, FAIL, ROWS, WHY):
     """All runs, spread over numba's threads with ``prange``."""
     for r in prange(P.shape[0]):
         traj = TRAJ[OFF[r] : OFF[r + 1]]
-        FAIL[r], ROWS[r] = _run_one(
+        FAIL[r], ROWS[r], WHY[r] = _run_one(
             P[r], Y0[r], DT[r], NS[r], SE[r], BD[r], WS[r], SP[r], traj, keep, M[r]
         )
 
 
 @njit(cache=True)
-def _batch_serial(P, Y0, DT, NS, SE, BD, WS, SP, keep, OFF, TRAJ, M, FAIL, ROWS):
+def _batch_serial(P, Y0, DT, NS, SE, BD, WS, SP, keep, OFF, TRAJ, M, FAIL, ROWS, WHY):
     """All runs on the calling thread (for Dask workers, which bring their own)."""
     for r in range(P.shape[0]):
         traj = TRAJ[OFF[r] : OFF[r + 1]]
-        FAIL[r], ROWS[r] = _run_one(
+        FAIL[r], ROWS[r], WHY[r] = _run_one(
             P[r], Y0[r], DT[r], NS[r], SE[r], BD[r], WS[r], SP[r], traj, keep, M[r]
         )
+
+
+#: The one-line ``failure`` text of each reason a batch kernel can give by itself.
+KERNEL_TEXT = {
+    DIVERGED: "diverged: a state left simulation.divergence_bound or became NaN",
+    UNSTABLE: "unstable: the closed loop is unstable (a closed-loop pole has Re p >= 0, as "
+    "scanvib analyze reports), so the run would diverge",
+    RUNAWAY: "runaway: with plant.ct_mt = 0 the passive input accelerates the drive without bound",
+}
 
 
 def run_arrays(configs: Sequence[Config]) -> dict[str, np.ndarray]:
@@ -185,16 +226,30 @@ class BatchResult:
         NaN for an unsettled ``settling_time`` and for every metric of a
         diverged run.
     diverged_at : numpy.ndarray
-        Shape (N,): time at which the run left the divergence bound, in s;
-        NaN for runs that finished.
+        Shape (N,): time at which the run failed, in s (left the divergence
+        bound; 0 for a run refused or failed before it started); NaN for runs
+        that finished.
     trajectories : list of numpy.ndarray or None
         Output rows of each run (as :attr:`SimulationResult.data`, cut at the
-        divergence), when asked for.
+        divergence; empty for a run that never started), when asked for.
+    reason : numpy.ndarray
+        Shape (N,) int8: why each run failed, a code of
+        :data:`scanvib.simulate.REASON_NAMES` (0: it finished).
+    failure : tuple of str
+        Why each run failed, one line each ("": it finished); the name of the
+        reason, a colon, then the explanation.
     """
 
     metrics: np.ndarray
     diverged_at: np.ndarray
     trajectories: list[np.ndarray] | None = None
+    reason: np.ndarray | None = None
+    failure: tuple[str, ...] | None = None
+
+    @property
+    def failed(self) -> np.ndarray:
+        """Shape (N,) bool: the runs that failed (for any reason)."""
+        return np.isfinite(self.diverged_at)
 
     def __len__(self) -> int:
         return self.metrics.shape[0]
@@ -253,9 +308,13 @@ def simulate_many(
     """
     configs = _as_configs(runs)
     n = len(configs)
+    if n:
+        heaviest = max(configs, key=lambda c: c.simulation.duration / c.simulation.dt)
+        check_run(heaviest, runs=n, what=f"a batch of {n} runs")
     metrics = np.full((n, N_METRICS), math.nan)
     fail = np.full(n, -1, dtype=np.int64)
     rows = np.zeros(n, dtype=np.int64)
+    why = np.zeros(n, dtype=np.int64)
     fast = [i for i, c in enumerate(configs) if uses_rk4_kernel(c)]
     arr = run_arrays([configs[i] for i in fast])
     sizes = [
@@ -268,6 +327,7 @@ def simulate_many(
     m_fast = np.empty((len(fast), N_METRICS))
     f_fast = np.empty(len(fast), dtype=np.int64)
     r_fast = np.empty(len(fast), dtype=np.int64)
+    w_fast = np.empty(len(fast), dtype=np.int64)
     args = (arr["P"], arr["Y0"], arr["dt"], arr["n_steps"], arr["save_every"], arr["bound"])
     args += (arr["window_start"], arr["speed"], bool(keep_trajectories), offsets, traj)
     if fast and parallel:
@@ -276,25 +336,35 @@ def simulate_many(
         try:
             if threads is not None:
                 numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
-            _batch_parallel(*args, m_fast, f_fast, r_fast)
+            _batch_parallel(*args, m_fast, f_fast, r_fast, w_fast)
         finally:
             numba.set_parallel_chunksize(old_chunk)
             numba.set_num_threads(old_threads)
     elif fast:
-        _batch_serial(*args, m_fast, f_fast, r_fast)
+        _batch_serial(*args, m_fast, f_fast, r_fast, w_fast)
     fast_idx = np.array(fast, dtype=np.int64)
     metrics[fast_idx] = m_fast
     fail[fast_idx] = f_fast
     rows[fast_idx] = r_fast
+    why[fast_idx] = w_fast
     diverged = np.where(fail >= 0, fail * np.array([c.simulation.dt for c in configs]), math.nan)
+    failure = [KERNEL_TEXT.get(int(w), "") for w in why]
     trajectories: list[np.ndarray | None] | None = [None] * n if keep_trajectories else None
     if trajectories is not None:
         for k, i in enumerate(fast):
             trajectories[i] = traj[offsets[k] : offsets[k] + rows[i]]
     for i, config in enumerate(configs):
-        if not uses_rk4_kernel(config):
-            _single_run(config, i, metrics, diverged, trajectories)
-    return BatchResult(metrics, diverged, trajectories)  # type: ignore[arg-type]
+        if not uses_rk4_kernel(config) or why[i] < 0:  # another path, or not screened
+            why[i] = OK
+            diverged[i] = math.nan
+            _single_run(config, i, metrics, diverged, trajectories, why, failure)
+    return BatchResult(
+        metrics,
+        diverged,
+        trajectories,
+        why.astype(np.int8),
+        tuple(failure),  # type: ignore[arg-type]
+    )
 
 
 def _single_run(
@@ -303,16 +373,21 @@ def _single_run(
     metrics: np.ndarray,
     diverged: np.ndarray,
     trajectories: list[np.ndarray | None] | None,
+    why: np.ndarray,
+    failure: list[str],
 ) -> None:
     """Run ``i`` through :func:`simulate` (a path the batch kernel does not cover)."""
     from .metrics import compute_metrics
 
     try:
         result = simulate(config)
-    except SimulationError as exc:
-        if exc.time is None:  # not a divergence (e.g. a solver failure)
-            raise
-        diverged[i] = exc.time
+    except (SimulationError, RunRefusedError) as exc:
+        if isinstance(exc, SimulationError) and exc.time is None:
+            raise  # not a failed run (e.g. a solver failure)
+        diverged[i] = exc.time if isinstance(exc, SimulationError) else 0.0
+        why[i] = getattr(exc, "reason", DIVERGED)
+        failure[i] = f"{REASON_NAMES[why[i]]}: {exc}"
+        metrics[i] = math.nan
         if trajectories is not None:
             trajectories[i] = np.empty((0, N_OUT))
         return

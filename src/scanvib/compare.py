@@ -91,6 +91,16 @@ SLOW_FACTOR = 2.0
 #: Tail after a raster job, in drive time constants m_t/c_t, and its cap (s).
 RASTER_TAIL_TAUS, RASTER_TAIL_MAX = 5.0, 20.0
 
+#: The config fields the comparison sets itself in every cell (:func:`method_config`):
+#: the controller kind, the feed-forward and the passive input are each method's
+#: own, so a user's value of one of them would have no effect. α is the user's for
+#: the Eq. (17) methods (0 for the baselines), and every other setting is the
+#: base of the ``step`` scenario; the other scenarios change only what their
+#: description says.
+STUDY_SETS: frozenset[str] = frozenset(
+    {"controller.kind", "controller.feedforward", "controller.passive_input"}
+)
+
 #: Method name → (legend label, tuning rule), in table order.
 METHODS: dict[str, tuple[str, str]] = {
     "paper": ("Eq. (17)", "paper's α, β, T"),
@@ -342,7 +352,46 @@ def select(
         if name not in METHODS:
             raise ParameterError(f"method {name!r} is unknown; allowed: {', '.join(METHODS)}")
     chosen = [s for s in chosen if not only or s.name in only]
-    return chosen, list(methods or METHODS)
+    names = list(methods or METHODS)
+    check_cost_of(chosen, names)
+    return chosen, names
+
+
+def study_configs(base: Config) -> list[Config]:
+    """Every configuration the comparison simulates on ``base`` (each scenario × method).
+
+    A setting takes effect if it does in any of them: ``scan.lines`` counts in
+    the ``raster`` scenario although the base is a step (for the settings check).
+    """
+    return [method_config(s.config, m) for s in scenarios(base) for m in METHODS]
+
+
+def check_cost_of(chosen: list[Scenario], methods: list[str]) -> None:
+    """Refuse a comparison whose runs would not fit in memory or time (before any run).
+
+    Each cell's run (:func:`method_config` on its scenario) must fit alone
+    (:func:`scanvib.budget.check_run`, which names the field, e.g. a long
+    ``simulation.duration``), and all of them together, as every result is
+    kept for the figures.
+    """
+    from .budget import check_cost, check_run, run_cost
+
+    total_bytes = total_seconds = 0.0
+    for scenario in chosen:
+        for method in methods:
+            config = method_config(scenario.config, method)
+            check_run(config)
+            nbytes, seconds = run_cost(config)
+            total_bytes += nbytes
+            total_seconds += seconds
+    duration = chosen[0].config.simulation.duration if chosen else 0.0
+    check_cost(
+        f"the comparison ({len(chosen)} scenarios × {len(methods)} methods, "
+        f"simulation.duration = {duration:g} s)",
+        nbytes=total_bytes,
+        seconds=total_seconds,
+        allowed="a shorter simulation.duration, fewer scenarios or methods",
+    )
 
 
 def run_compare(

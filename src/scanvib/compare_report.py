@@ -298,10 +298,13 @@ def write_compare(cmp: Comparison, out: str | Path) -> list[Path]:
     out = prepare_dir(out)
     figures = _figures(cmp, out)
     write_text(out / "comparison.csv", table_csv(cmp))
+    from .effect import effective_dict
+
+    # Each cell as it was run: only the fields that took effect in it.
     cells = {
         f"{o.cell.scenario.name}/{o.cell.method}": {
-            "status": o.status, "metrics": o.metrics, "config": o.cell.config.to_dict(),
-            "design_config": o.cell.design_config.to_dict(), "design": _design_info(o),
+            "status": o.status, "metrics": o.metrics, "config": effective_dict(o.cell.config),
+            "design_config": effective_dict(o.cell.design_config), "design": _design_info(o),
         }
         for o in cmp.rows()
     }  # fmt: skip

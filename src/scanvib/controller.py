@@ -62,7 +62,7 @@ def control_rate(u: float, err_vel: float, err_acc: float, beta: float, bt_mt: f
 def feedforward(v_td: float, a_td: float, bt_mt: float, ct_mt: float) -> float:
     """Speed feed-forward u_ff = (m_t/b_t)(v̇_td + (c_t/m_t) v_td).
 
-    Beyond the paper (EQUATIONS.md, inconsistency 2): it is the input that
+    Beyond the paper (docs/model.md, "Speed feed-forward"): it is the input that
     makes Eq. (1) follow v_td exactly, so it removes the steady-state error.
     """
     return (a_td + ct_mt * v_td) / bt_mt

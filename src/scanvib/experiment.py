@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from . import __version__
-from .errors import ConfigError, ParameterError
+from .errors import ParameterError
 from .files import prepare_dir, provenance, write_json, write_text
 from .metrics import METRIC_NAMES, compute_metrics
 from .paper import Run
@@ -44,6 +44,12 @@ EXPERIMENT_DEFAULTS: dict[str, dict[str, Any]] = {
     "actuator": {"u_max": 0.3},
     "simulation": {"duration": 6.0, "window_start": 1.0},
 }
+#: The config fields the experiment sets itself in every run
+#: (:func:`experiment_runs`): the controller kind (each run is Eq. (17) or
+#: passive). The sensors, the plate, u_max and the seeds are the user's in the
+#: main runs; the ``*_ideal``, ``*_unsaturated`` and ``*_flat`` runs replace
+#: only what their names say, and the seed spread counts up from the user's seeds.
+STUDY_SETS: frozenset[str] = frozenset({"controller.kind"})
 #: Plate/sensor seeds over which the reduction is repeated (the first is the base).
 DEFAULT_SEEDS = 10
 #: (label, controlled run, passive run) of each vibration reduction.
@@ -67,18 +73,16 @@ def layered_config(
     overrides: list[str],
     defaults: Mapping[str, Mapping[str, Any]],
 ) -> Config:
-    """preset < ``defaults`` < config file < flags < ``--set``; else as ``config.build``."""
-    from .config import apply, load_toml, parse_override, preset
+    """preset < ``defaults`` < config file < flags < ``--set`` (:func:`scanvib.config.assemble`).
 
-    values: dict[str, dict[str, Any]] = {s: dict(v) for s, v in defaults.items()}
-    layers: list[Mapping[str, Any]] = [load_toml(config_file)] if config_file is not None else []
-    layers += [flags, *({s: {k: v}} for s, k, v in map(parse_override, overrides))]
-    for layer in layers:
-        for section, entries in layer.items():
-            if not isinstance(entries, Mapping):
-                raise ConfigError(f"[{section}] must be a table of keys, got {entries!r}")
-            values.setdefault(section, {}).update(entries)
-    return apply(preset(preset_name), values)
+    Settings that take no effect are refused as by :func:`scanvib.config.build`.
+    """
+    from .config import assemble
+    from .effect import check_settings
+
+    built = assemble(preset_name, config_file, flags, overrides, defaults)
+    check_settings(built.config, built.explicit)
+    return built.config
 
 
 def config_from_namespace(
@@ -180,14 +184,33 @@ def seed_spread(base: Config, count: int, first: dict[str, float]) -> list[dict[
 
 
 def check_options(base: Config, seeds: int) -> None:
-    """Raise ParameterError unless ``seeds`` ≥ 1 and the controller is sampled."""
+    """Raise ParameterError unless ``seeds`` ≥ 1, the controller is sampled and the
+    experiment's estimated time and memory are within the limits.
+
+    The experiment runs :func:`experiment_runs` once and its first three runs
+    on each further plate (:func:`seed_spread`); each is costed by
+    :func:`scanvib.budget.run_cost`, and each must also fit alone.
+    """
     if seeds < 1:
-        raise ParameterError(f"--seeds = {seeds!r} is out of range; allowed: >= 1")
+        raise ParameterError(f"seeds = {seeds!r} is out of range; allowed: >= 1")
     if base.controller.sample_rate <= 0:
         raise ParameterError(
             f"controller.sample_rate = {base.controller.sample_rate!r} is out of range for the "
             "experiment; allowed: > 0 Hz (the sampled controller, e.g. --preset mems)"
         )
+    from .budget import check_cost, check_run, run_cost
+
+    runs = experiment_runs(base)
+    costs = [run_cost(r.config) for r in runs]
+    for run in runs:
+        check_run(run.config)  # each run alone, named by its field
+    seconds = sum(c[1] for c in costs) + (seeds - 1) * sum(c[1] for c in costs[:3])
+    check_cost(
+        f"seeds = {seeds} ({len(runs)} runs, then 3 on each of {seeds - 1} more plates)",
+        nbytes=sum(c[0] for c in costs) + seeds * len(SEED_COLUMNS) * 8.0,
+        seconds=seconds,
+        allowed="fewer seeds or shorter runs",
+    )
 
 
 def run_experiment(
@@ -390,7 +413,10 @@ def write_experiment(exp: Experiment, out: str | Path) -> list[Path]:
     seeds = [[_fmt(row[k]) for k in SEED_COLUMNS] for row in exp.seeds]
     write_text(out / "seeds.csv", _csv(SEED_COLUMNS, seeds))
     reductions = {label: exp.metrics[c]["reduction_db"] for label, c, _ in PAIRS}
-    runs = {run.name: run.config.to_dict() for run in exp.runs}
+    from .effect import effective_dict
+
+    # Each run as it was run: only the fields that took effect in it.
+    runs = {run.name: effective_dict(run.config) for run in exp.runs}
     info = provenance(exp.base, runs=runs, metrics=exp.metrics, reduction_db=reductions)
     write_json(out / "params.json", {**info, "seeds": exp.seeds})
     write_text(out / "report.md", _report(exp, figures))

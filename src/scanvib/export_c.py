@@ -9,11 +9,10 @@ Saturation must be in the vectors: with ``actuator.u_max = inf`` the export sets
 to half the test run's peak |u| (2 digits) and says so; a finite u_max the run does not
 reach scales the test run's speed command (an input, not a design constant) up.
 
-Sample-rate rule (:func:`check_sample_rate`), ω_max the largest |pole| of the continuous
-closed loop (:func:`scanvib.analysis.closed_loop_poles`): refused if ω_max·h > 0.6 (the top
-of the usual ω·h = 0.1-0.6 rule; the paper's ω_max = 368 rad/s needs f_s ≥ 614 Hz) or if
-the sampled linear loop (:func:`sampled_loop_matrix`) has spectral radius ≥ 1; a warning
-if one more sample of delay would make it ≥ 1.
+Sample-rate rule: the one of the simulator, :func:`scanvib.sampled.check_sample_rate` (ω_max·h
+≤ 0.6 and the sampled loop's spectral radius < 1; the paper's ω_max = 368 rad/s needs f_s ≥
+613.7 Hz); a warning if one more sample of delay would make the spectral radius ≥ 1. The size
+of the vector run is checked (:func:`scanvib.budget.check_run`) before anything else.
 """
 
 from __future__ import annotations
@@ -27,16 +26,21 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy.linalg import expm
 
 from . import __version__, sensors
 from . import export_c_templates as tpl
+from .budget import check_run
 from .errors import OutputError, ParameterError
 from .export_c_templates import Precision
 from .files import csv_text, prepare_dir, provenance, write_json, write_text
 from .hybrid import SAMPLE_COLUMNS
 from .params import MEMS_SENSORS, Config
-from .sampled import N_CTRL, N_MEAS, Controller, DiscreteDesign, design_from_config
+from .sampled import (
+    Controller,
+    DiscreteDesign,
+    check_sample_rate,
+    design_from_config,
+)
 from .simulate import simulate
 
 #: float64: 1e-9 of |u| (floor 1e-3 u_max); float32: 1e-3 of u_max (see float32_estimate).
@@ -44,7 +48,6 @@ PRECISIONS = {
     "float64": Precision("float64", "double", 1e-9, 1e-3),
     "float32": Precision("float32", "float", 1e-3, 1.0),
 }
-MAX_POLE_STEP = 0.6  #: largest accepted ω_max·h
 VECTORS, README, MANIFEST = "vectors.csv", "README.md", "manifest.json"
 VECTOR_COLUMNS = (*SAMPLE_COLUMNS, "fault", "saturated")
 
@@ -54,96 +57,28 @@ def parse_sample_rate(text: str | float) -> float:
     try:
         rate = float(text)
     except (TypeError, ValueError):
-        raise ParameterError(f"--sample-rate = {text!r} is invalid; allowed: > 0 Hz") from None
+        raise ParameterError(
+            f"controller.sample_rate = {text!r} is invalid; allowed: a number > 0 Hz"
+        ) from None
     if not (math.isfinite(rate) and rate > 0.0):
-        raise ParameterError(f"--sample-rate = {text!r} is out of range; allowed: finite > 0 Hz")
+        raise ParameterError(
+            f"controller.sample_rate = {text!r} is out of range; allowed: finite > 0 Hz"
+        )
     return rate
 
 
-def sampled_loop_matrix(config: Config, design: DiscreteDesign, delay: bool) -> np.ndarray:
-    """Z of the linearised sampled loop z[k+1] = Z z[k] (no saturation, no fault).
-
-    z = [ẋ_t, x̃_s, x̃̇_s (ZOH plant of :func:`scanvib.linear.plant_model`), c, the
-    input held over the last interval (which the accelerometers see), the last
-    output]. States of c that only hold (the offset tracker when off, u_c of a
-    passive controller) are constants, not loop modes, and are left out.
-    """
-    from .linear import plant_model
-
-    p = plant_model(config)
-    n, iu = p.A.shape[0], p.input_index("u")
-    block = np.zeros((n + 1, n + 1))
-    block[:n, :n], block[:n, n] = p.A, p.B[:, iu]
-    phi = expm(block * design.period)
-    rows = [p.output_index(k) for k in ("drive_vel", "drive_acc", "rel_acc")]
-    Cy, Dy = p.C[rows], p.D[rows, iu]
-    size, held, last = n + N_CTRL + 2, n + N_CTRL, n + N_CTRL + 1
-    M = np.zeros((N_MEAS, size))  # the readings [ẋ_t, ẍ_t, ẍ_t + x̃̈_s, V_cmd = 0]
-    M[:3, :n] = [Cy[0], Cy[1], Cy[1] + Cy[2]]
-    M[:3, held] = [Dy[0], Dy[1], Dy[1] + Dy[2]]
-    u_row = np.zeros(size)
-    u_row[n : n + N_CTRL] = design.Cu
-    u_row += design.Du @ M
-    applied = np.eye(size)[last] if delay else u_row
-    Z = np.zeros((size, size))
-    Z[:n] = np.outer(phi[:n, n], applied)
-    Z[:n, :n] += phi[:n, :n]
-    Z[n:held, n:held] = design.Ad
-    Z[n:held] += design.Bd @ M
-    Z[held], Z[last] = applied, u_row
-    eye = np.eye(N_CTRL)
-    const = {n + i for i in range(N_CTRL) if np.array_equal(design.Ad[i], eye[i])
-             and not design.Bd[i].any()}  # fmt: skip
-    keep = [i for i in range(size) if i not in const]
-    return Z[np.ix_(keep, keep)]
-
-
-def check_sample_rate(config: Config) -> dict[str, Any]:
-    """Apply the sample-rate rule; return ω_max, ω_max·h, spectral radii, a warning or None.
-
-    Raises
-    ------
-    ParameterError
-        If ``controller.sample_rate`` is too low for the design.
-    """
-    from .analysis import closed_loop_poles
-
-    rate, delay = config.controller.sample_rate, config.controller.delay
-    design = design_from_config(config)
-    poles = closed_loop_poles(config)
-    if (re := max(p.value.real for p in poles)) >= 0.0:
-        raise ParameterError(f"the design is unstable at any sample rate (closed-loop pole "
-                             f"Re p = {re:.4g} 1/s); allowed: Re p < 0")  # fmt: skip
-    w_max = max(p.natural_frequency for p in poles)
-    step = w_max * design.period
-    low = f"--sample-rate = {rate:g} Hz is too low for the design: "
-    if step > MAX_POLE_STEP:
-        raise ParameterError(
-            f"{low}fastest closed-loop pole {w_max:.4g} rad/s times h = {step:.3g}; "
-            f"allowed: <= {MAX_POLE_STEP} (f_s >= {w_max / MAX_POLE_STEP:.4g} Hz)"
-        )
-
-    loops = (sampled_loop_matrix(config, design, late) for late in (delay, True))
-    rho, rho_late = (float(np.max(np.abs(np.linalg.eigvals(Z)))) for Z in loops)
-    if not rho < 1.0:
-        raise ParameterError(f"{low}the sampled loop is unstable (spectral radius {rho:.6g}); "
-                             "allowed: a rate where it is < 1")  # fmt: skip
-    warning = (f"at {rate:g} Hz one sample of computation delay would destabilise the loop "
-               f"(spectral radius {rho_late:.6g}): apply u within its sample"
-               if not delay and not rho_late < 1.0 else None)  # fmt: skip
-    return {"max_pole_rad_s": w_max, "max_pole_times_h": step, "limit": MAX_POLE_STEP,
-            "spectral_radius": rho, "spectral_radius_one_more_delay": rho_late,
-            "warning": warning}  # fmt: skip
-
-
 def vector_scenario(config: Config) -> Config:
-    """``config`` plus, if it lacks them, MEMS sensors (at the controller's rate), a
+    """``config`` plus, if it lacks them, MEMS sensors (at the controller's rate, no range), a
     ``random`` plate and a head-accelerometer spike (NaN if spike detection is off) at
     ≤ 40 % of the run; the design is untouched."""
     out = config
     if not config.sensors.enabled:
-        mems = replace(MEMS_SENSORS, drive_acc_rate=0.0, head_acc_rate=0.0)
+        # MEMS noise, but no clip level and no stuck check: the design must stay that of
+        # ``config``, whose ideal sensors give neither (scanvib.sensors.stuck_threshold).
+        mems = replace(MEMS_SENSORS, drive_acc_rate=0.0, head_acc_rate=0.0,
+                       drive_acc_range=math.inf, head_acc_range=math.inf)  # fmt: skip
         out = replace(out, sensors=replace(mems, seed=config.sensors.seed))
+        out = out.with_values("controller", stuck_samples=0)
     if config.surface.profile == "none":
         out = out.with_values("surface", profile="random")
     if config.faults.kind == "none":
@@ -218,7 +153,7 @@ def design_id(d: DiscreteDesign) -> str:
     """16 hex digits of a SHA-256 over every constant of the design."""
     scalars = [d.period, d.u_max, d.rate_max, d.spike, d.initial_u, d.anti_windup, d.stuck,
                d.recover, d.monitor]  # fmt: skip
-    arrays = (d.Ad, d.Bd, d.Cu, d.Du, d.Fu, scalars)
+    arrays = (d.Ad, d.Bd, d.Cu, d.Du, d.Fu, d.clip, scalars)
     return hashlib.sha256(b"".join(np.asarray(x, "<f8").tobytes() for x in arrays)).hexdigest()[:16]
 
 
@@ -277,9 +212,12 @@ def export_c(
     if precision not in PRECISIONS:
         raise ParameterError(f"precision {precision!r} is invalid; allowed: float64, float32")
     if sample_rate is None and config.controller.sample_rate <= 0:
-        raise ParameterError("controller.sample_rate = 0 (continuous); allowed: --sample-rate > 0")
+        raise ParameterError(
+            "controller.sample_rate = 0 (continuous) cannot be exported; allowed: > 0 Hz"
+        )
     rate = parse_sample_rate(config.controller.sample_rate if sample_rate is None else sample_rate)
     config = config.with_values("controller", sample_rate=rate)
+    check_run(vector_scenario(config), what=f"controller.sample_rate = {rate:g} Hz")
     rate_check = check_sample_rate(config)
     check_writable(out)
     if rate_check["warning"] and warn is not None:
@@ -361,7 +299,7 @@ parameters, test scenario and file hashes: `manifest.json`. Do not edit; re-expo
 **Design.** f_s = {c.sample_rate:g} Hz (h = {h:g} s); α = {c.alpha:g} 1/s, β = {c.beta:g} 1/s,
 T = {c.T:g} s, feed-forward {on[c.feedforward]}; reference ω = {r.omega:g} rad/s, ξ = {r.xi:g};
 u_max = {a.u_max:g}, rate limit {a.rate_max:g} /s, anti-windup {on[a.anti_windup]}; faults:
-spike {c.spike_threshold:g} m/s², stuck {c.stuck_samples or "off"}, recover {c.recover_samples}.
+spike {c.spike_threshold:g} m/s², stuck {design.stuck or "off"}, recover {c.recover_samples}.
 
 **Units** (SI). `scanvib_ctrl_step` takes `drive_vel` m/s (encoder), `drive_acc`, `head_acc`
 m/s² (raw accelerometer readings, offsets included; NaN: missing) and `command` m/s (speed

@@ -81,6 +81,7 @@ typedef struct {
     uint32_t same[2];       /* samples drive_acc, head_acc repeated exactly */
     uint32_t ok, bad;       /* healthy / faulty samples in a row */
     int fault;              /* 1 while the sensor-fault fallback is active */
+    int seen;               /* 1 once a sample has been read (the first is the reference) */
 } scanvib_ctrl_state;
 
 /* Zero the offsets, then reset. */
@@ -136,6 +137,8 @@ static const int ANTI_WINDUP = $anti_windup; /* back-calculation on u_c */
 static const scanvib_real SPIKE = $spike;
 static const scanvib_real SPIKE_STEP = $spike_step;
 static const uint32_t STUCK = ${stuck}u;
+/* |reading| of drive_acc, head_acc at full scale: a clipped reading repeats, it is not stuck */
+static const scanvib_real CLIP[2] = {$clip};
 static const uint32_t RECOVER = ${recover}u; /* healthy samples that end the fallback */
 static const int MONITOR = $monitor; /* check the readings (0: a passive design reads none) */
 static const scanvib_real INITIAL_U = $initial_u; /* u_c and u after a reset */
@@ -146,6 +149,11 @@ static void count(uint32_t *n) { *n += *n < UINT32_MAX; }
 static int is_fault(scanvib_ctrl_state *s, const scanvib_real m[N_MEAS]) {
     int bad = !isfinite(m[M_CMD]), i;
     scanvib_real reach;
+    if (!s->seen) { /* nothing to jump from: the first finite readings are the last good */
+        for (i = 0; i < 3; ++i)
+            if (isfinite(m[i])) s->good[i] = m[i];
+        s->seen = 1;
+    }
     for (i = 0; i < 3; ++i)
         if (!isfinite(m[i])) bad = 1;
     reach = SPIKE_STEP * ((scanvib_real)s->bad + ONE);
@@ -153,7 +161,7 @@ static int is_fault(scanvib_ctrl_state *s, const scanvib_real m[N_MEAS]) {
     for (i = 1; i < 3; ++i) {
         scanvib_real x = m[i];
         if (isfinite(x) && FABS(x - s->good[i]) > SPIKE) bad = 1;
-        if (x == s->raw[i - 1]) count(&s->same[i - 1]);
+        if (x == s->raw[i - 1] && FABS(x) < CLIP[i - 1]) count(&s->same[i - 1]);
         else s->same[i - 1] = 0u;
         s->raw[i - 1] = x;
         if (STUCK > 0u && s->same[i - 1] >= STUCK) bad = 1;
@@ -170,6 +178,7 @@ void scanvib_ctrl_reset(scanvib_ctrl_state *s) {
     s->c[CU] = s->u_prev = INITIAL_U;
     s->same[0] = s->same[1] = s->ok = s->bad = 0u;
     s->fault = 0;
+    s->seen = 0;
 }
 
 void scanvib_ctrl_set_offsets(scanvib_ctrl_state *s, scanvib_real drive_acc,
@@ -393,6 +402,7 @@ def render_c(design: DiscreteDesign, prec: Precision, info: dict[str, str]) -> d
         rate_step=literal(design.rate_max * design.period, single),
         anti_windup=int(design.anti_windup), spike=literal(design.spike, single),
         spike_step=literal(design.spike * design.period, single), stuck=int(design.stuck),
+        clip=", ".join(literal(float(x), single) for x in design.clip),
         recover=int(design.recover), initial_u=literal(design.initial_u, single),
         monitor=int(design.monitor),
     )  # fmt: skip

@@ -204,13 +204,18 @@ def histogram_plot(
         values = values[np.isfinite(values)]
         if values.size:
             ax.hist(values, bins=bins, color="tab:blue", alpha=0.8)
+        else:  # every run failed: say so on the panel instead of an empty frame
+            ax.text(0.5, 0.5, "no finite values", ha="center", va="center",
+                    transform=ax.transAxes)  # fmt: skip
+        marked = False
         for (x, label), style in zip(panel.marks, ("k--", "r:", "g-."), strict=False):
             if np.isfinite(x):
                 ax.axvline(x, color=style[0], ls=style[1:], lw=1.3, label=label)
+                marked = True
         ax.set_xlabel(panel.xlabel)
         ax.set_ylabel("runs")
         ax.grid(True, alpha=0.3)
-        if panel.marks:
+        if marked:  # a legend without entries is a raw matplotlib warning
             ax.legend(loc="best", fontsize=8)
     fig.suptitle(title)
     return save(fig, path)

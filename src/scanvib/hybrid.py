@@ -22,6 +22,7 @@ import numpy as np
 from numba import njit
 
 from . import sensors
+from .budget import check_run
 from .controller import error_signals
 from .errors import diverged
 from .loop import N_OUT, P_ALPHA, P_BT, P_CT, P_T, head_own_acceleration, pack
@@ -44,10 +45,12 @@ from .sampled import (
     DiscreteDesign,
     controller_step,
     design_from_config,
+    has_feedback,
+    spectral_radius,
 )
 from .scan import speed_command
 from .sensors import quantize, read_accelerometer
-from .simulate import SimulationResult
+from .simulate import SAMPLED_UNSTABLE, RunFailedError, SimulationResult, substep_refusal
 from .surface import disturbance_table, lookup
 
 N_PLANT = 4
@@ -129,8 +132,8 @@ def hybrid_kernel(
     command: np.ndarray, n_sub: int, bound: float,
     sensed: bool, acc: np.ndarray, noise: np.ndarray, enc_res: float, offsets: np.ndarray,
     surf: np.ndarray, x0: float, dx: float,
-    Du: np.ndarray, Fu: np.ndarray, spike: float, stuck: int, recover: int, monitor: bool,
-    fault: np.ndarray,
+    Du: np.ndarray, Fu: np.ndarray, spike: float, stuck: int, clip: np.ndarray, recover: int,
+    monitor: bool, fault: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:  # fmt: skip
     """Simulate ``command.size`` controller samples of the hybrid loop.
 
@@ -154,7 +157,7 @@ def hybrid_kernel(
         The sensor model (:class:`scanvib.sensors.SensorModel`).
     surf, x0, dx
         Surface disturbance table (:class:`scanvib.surface.SurfaceTable`).
-    Du, Fu, spike, stuck, recover, monitor
+    Du, Fu, spike, stuck, clip, recover, monitor
         Feedthrough, fault fallback and fault detection of the design.
     fault : numpy.ndarray
         Injected fault [kind code, signal code, first sample, end sample,
@@ -223,7 +226,7 @@ def hybrid_kernel(
                 # 2. controller, 3. hold
                 u_k = controller_step(
                     c, m, u_prev, Ad, Bd, Cu, Du, Fu, h, u_max, rate_max, anti_windup, spike,
-                    stuck, recover, monitor, offsets, health, tmp,
+                    stuck, clip, recover, monitor, offsets, health, tmp,
                 )  # fmt: skip
                 u_applied = u_prev if delay else u_k
                 u_prev = u_k
@@ -296,7 +299,9 @@ def substeps(period: float, dt: float) -> int:
     return max(1, math.ceil(period / dt - 1e-9))
 
 
-def simulate_sampled(config: Config, design: DiscreteDesign | None = None) -> SimulationResult:
+def simulate_sampled(
+    config: Config, design: DiscreteDesign | None = None, *, check_loop: bool = True
+) -> SimulationResult:
     """Simulate the loop with the controller sampled at ``controller.sample_rate``.
 
     The run covers ``round(duration · f_s)`` samples; the plant is integrated
@@ -307,16 +312,31 @@ def simulate_sampled(config: Config, design: DiscreteDesign | None = None) -> Si
 
     Raises
     ------
+    ParameterError
+        If the run is too large, or the RK4 sub-step too large for the plant.
     SimulationError
-        If the run diverges; the message names the time.
+        If the sampled loop is unstable (at t = 0, see :func:`run_design`) or
+        the run diverges; the message names the time.
     """
     d = design_from_config(config) if design is None else design
     n = max(1, round(config.simulation.duration / d.period))
-    return run_design(config, d, speed_command(config, 1.0 / d.period, n))
+    check_run(config)  # before the command (n samples) is built
+    return run_design(config, d, speed_command(config, 1.0 / d.period, n), check_loop=check_loop)
 
 
-def run_design(config: Config, d: DiscreteDesign, command: np.ndarray) -> SimulationResult:
+def run_design(
+    config: Config, d: DiscreteDesign, command: np.ndarray, *, check_loop: bool = True
+) -> SimulationResult:
     """Simulate the plant of ``config`` under any discrete controller ``d``.
+
+    Before the run: its cost (:func:`scanvib.budget.check_run`), the plant's
+    RK4 sub-step (:func:`scanvib.simulate.substep_refusal`) and, for a design
+    with feedback (:func:`scanvib.sampled.has_feedback`), the spectral radius
+    of the sampled linear loop of this plant under this design: ≥ 1 is a
+    failed run at t = 0 (:data:`scanvib.simulate.SAMPLED_UNSTABLE`). This is
+    the exact stability rule for any discrete design, the paper's, a baseline
+    (:mod:`scanvib.baselines`) or one designed on another plant; a design
+    without feedback (passive, open-loop input) leaves the plant to itself.
 
     Parameters
     ----------
@@ -328,15 +348,32 @@ def run_design(config: Config, d: DiscreteDesign, command: np.ndarray) -> Simula
         baseline (:mod:`scanvib.baselines`).
     command : numpy.ndarray
         Speed command at each controller sample, m/s (its length sets the run).
+    check_loop : bool
+        Apply the sub-step and loop-stability rules (off only to study instability).
     """
     ctrl, sim = config.controller, config.simulation
+    check_run(config)
+    if check_loop:
+        refused = substep_refusal(config, d.period)
+        if refused is not None:
+            raise refused
+        if has_feedback(d) and not (rho := spectral_radius(config, d, ctrl.delay)) < 1.0:
+            raise RunFailedError(
+                f"run failed at t = 0 s: the sampled loop is unstable (spectral radius "
+                f"{rho:.6g} of the linearised plant under this controller at "
+                f"{1.0 / d.period:g} Hz), so the run would diverge; allowed: a controller "
+                "and sample rate whose sampled loop has spectral radius < 1",
+                0.0,
+                SAMPLED_UNSTABLE,
+            )
     sens = sensors.build(config.sensors, 1.0 / d.period, command.size * d.period)
     table = disturbance_table(config.surface)
     out, flags, samples, fail = hybrid_kernel(
         pack(config), d.Ad, d.Bd, d.Cu, d.period, d.u_max, d.rate_max, d.anti_windup,
         d.initial_u, ctrl.delay, command, substeps(d.period, sim.dt), sim.divergence_bound,
         sens.enabled, sens.acc, sens.noise, sens.encoder_resolution, sens.offsets,
-        table.accel, table.x0, table.dx, d.Du, d.Fu, d.spike, d.stuck, d.recover, d.monitor,
+        table.accel, table.x0, table.dx, d.Du, d.Fu, d.spike, d.stuck, d.clip, d.recover,
+        d.monitor,
         fault_vector(config, 1.0 / d.period),
     )  # fmt: skip
     if fail >= 0:

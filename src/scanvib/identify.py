@@ -26,14 +26,38 @@ Four stages, on all logs given together (they share one plant):
    whole log from rest through the open-loop design
    (:func:`scanvib.openloop.play`, ideal sensors) for the report.
 
-Intervals are 95 % (1.96 standard errors) from the residual covariance, the
-sample count reduced to the effective number of independent residuals
-(lag-one autocorrelation ρ: n(1-ρ)/(1+ρ)).
+Intervals
+---------
+The final 95 % half-width of each ratio (:func:`calibrated_half_width`) is
+
+    √((1.96·σ_fit)² + Δ²)
+
+with σ_fit the fit's standard error (cluster-robust over the shooting
+segments, :mod:`scanvib.identify_fit`) and Δ the disagreement between the
+fit and the independent early estimate of the same ratio: stage 1 for
+b_t/m_t and c_t/m_t, stage 3 for k_s/m_s, c_s/m_s and d. Both stages see
+the same plant through different equations, so a Δ larger than their
+statistical errors is a model error (the sensors' filtering, the
+quantization, the simulator's or the rig's departures from Eqs. (1)-(3))
+that the fit's own residual cannot reveal; it enters the interval rather
+than being left out. On 60 seeded synthetic rigs with the ``mems`` sensors
+and 20 s plans (``bench/identify_coverage.py --seed 2024``) these intervals
+held the truth in 98-100 % of the draws for every ratio (40 other draws on
+13 s plans: 95-100 %), where the plain residual covariance held it in 30 %
+(b_t/m_t) and 20 % (c_t/m_t) of them; the median half-width is still 0.01 %
+of b_t/m_t, 0.08 % of c_t/m_t, 0.3 % of k_s/m_s, 1.3 % of c_s/m_s and 2.5 %
+of d.
+
+Refused: an estimate that is not finite, not in the range of
+:class:`scanvib.params.PlantParams`, or not distinguishable from 0 where the
+model needs it positive (b_t/m_t, k_s/m_s) is an :class:`IdentifyError`, and
+nothing is written.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -327,14 +351,113 @@ def free_run(config: Config, log: Log, fit: Any, index: int, delay: int) -> dict
     return {"model": model, "nrmse": float(np.sqrt(np.mean(res**2) / np.mean(meas[mask] ** 2)))}
 
 
+def calibrated_half_width(final: Estimate, early: Estimate | None) -> float:
+    """The reported 95 % half-width: √(final.half_width² + Δ²), Δ = final - early (module doc).
+
+    Without an early estimate (its stage failed) Δ is 0.
+    """
+    delta = 0.0
+    if early is not None and math.isfinite(early.value):
+        delta = final.value - early.value
+    return math.hypot(final.half_width, delta)
+
+
+#: Plant ratios the model needs strictly positive (a zero one has no mode or no drive).
+POSITIVE = ("bt_mt", "ks_ms")
+
+
+def check_estimates(theta: dict[str, Estimate]) -> None:
+    """Refuse estimates that are not finite, out of range or indistinguishable from 0.
+
+    Raises
+    ------
+    IdentifyError
+        Naming the ratio, its value and interval and what was expected.
+    """
+    from .params import PlantParams
+
+    for name, est in theta.items():
+        value, half = est.value, est.half_width
+        if not (math.isfinite(value) and math.isfinite(half)):
+            raise IdentifyError(
+                f"the identified plant.{name} = {value:g} ± {half:g} is not finite; "
+                "the logs do not determine it (check the columns and units of the logs)"
+            )
+        if name in POSITIVE and not value > half:
+            raise IdentifyError(
+                f"the identified plant.{name} = {value:.4g} ± {half:.2g} (95 %) is not "
+                "distinguishable from 0; allowed: an interval above 0 (play a stronger test plan "
+                "or check the units of u and the accelerometers)"
+            )
+    try:
+        PlantParams(**{n: e.value for n, e in theta.items()})
+    except ScanvibError as exc:
+        raise IdentifyError(f"the identified plant is out of range: {exc}") from None
+
+
 def identify(logs: list[Log], base: Config, max_nfev: int = 40) -> Identification:
     """Identify the plant from ``logs`` (module docstring); ``base`` gives the other sections.
 
     Raises
     ------
     IdentifyError
-        If the logs cannot determine the drive or the head mode.
+        If the logs cannot determine the drive or the head mode, or an
+        estimate is not finite or out of range (:func:`check_estimates`).
+    LogError, ParameterError
+        For logs at a rate or of a size the identification cannot take
+        (:func:`check_logs`).
     """
+    check_logs(logs)
+    with np.errstate(all="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        try:
+            return _identify(logs, base, max_nfev)
+        except (np.linalg.LinAlgError, FloatingPointError, ZeroDivisionError) as exc:
+            raise IdentifyError(
+                f"the logs are numerically degenerate for the identification ({exc}); check "
+                "that they hold a test plan's response (scanvib testplan) in SI units"
+            ) from None
+
+
+#: Peak memory of the identification per log sample, bytes (Jacobian, segment arrays; ~4x).
+BYTES_PER_SAMPLE = 2000.0
+#: Compute time of the identification per log sample, s (about 3x the measured 4.5e-4 s).
+SECONDS_PER_SAMPLE = 1.5e-3
+
+
+def check_logs(logs: list[Log]) -> None:
+    """Refuse logs the identification cannot use, before any work: rate and total size.
+
+    Raises
+    ------
+    IdentifyError
+        Without logs.
+    LogError
+        For a log with a value out of range (:func:`scanvib.logs.check_values`) or
+        sampled outside :data:`scanvib.logs.MIN_RATE` .. :data:`scanvib.logs.MAX_RATE`.
+    ParameterError
+        If the samples of all logs would take more memory or time than
+        :func:`scanvib.budget.check_cost` allows.
+    """
+    from .budget import check_cost, memory_limit, time_limit
+    from .logs import check_rate, check_values
+
+    if not logs:
+        raise IdentifyError("no logs to identify from; allowed: one or more log files")
+    for log in logs:
+        check_values(log)
+        check_rate(log.rate, f"log {log.source!r}")
+    n = sum(log.n for log in logs)
+    largest = min(memory_limit() / BYTES_PER_SAMPLE, time_limit() / SECONDS_PER_SAMPLE)
+    check_cost(
+        f"identify on {len(logs)} log(s) of {n} samples in all",
+        nbytes=n * BYTES_PER_SAMPLE,
+        seconds=n * SECONDS_PER_SAMPLE,
+        allowed=f"at most {largest:.3g} samples in all on this machine (shorter or fewer logs)",
+    )
+
+
+def _identify(logs: list[Log], base: Config, max_nfev: int) -> Identification:
     from . import identify_spring as spring
     from .identify_fit import refine
 
@@ -375,8 +498,13 @@ def identify(logs: list[Log], base: Config, max_nfev: int = 40) -> Identificatio
     if clipped:
         notes.append(f"{clipped} samples at an accelerometer's full scale were left out of the "
                      "fit; lower the test plan's --acc-max or --u-max")  # fmt: skip
+    early = {"bt_mt": drive.bt_mt, "ct_mt": drive.ct_mt, **stage3}
+    theta = {n: replace(e, half_width=calibrated_half_width(e, early.get(n)))
+             for n, e in fit.theta.items()}  # fmt: skip
+    fit = replace(fit, theta=theta)
+    check_estimates(theta)
     plant = replace(base.plant, linear=False, friction="deadzone",
-                    **{n: e.value for n, e in fit.theta.items()})  # fmt: skip
+                    **{n: e.value for n, e in theta.items()})  # fmt: skip
     config = replace(base, plant=plant)
     runs = [free_run(config, log, fit, i, drive.delay) for i, log in enumerate(logs)]
     return Identification(logs, drive, spectrum, stage3, fit, runs, config, notes)

@@ -35,11 +35,17 @@ bounds) then works on the outer parameters only, with the Kaufman Jacobian
 (forward differences for θ, exact for γ and o, each column with its
 projection on the row's segment states removed).
 
-The covariance of θ is s²(JᵀJ)⁻¹ with that Jacobian (so it accounts for the
-unknown states), s² the residual variance and the effective-sample
-correction of :func:`scanvib.identify.effective_n`. It is statistical only:
-the head accelerometer's scale error is fitted (γ), but errors of the model
-itself (a friction law other than the dead zone, a second mode) are not in it.
+The covariance of θ is built on that Jacobian (so it accounts for the
+unknown states). The residual is far from white: the encoder's quantization
+and the sensors' filtering correlate it over many samples, and the model's
+own small errors at the dead zone's switches repeat with every cycle. A
+plain s²(JᵀJ)⁻¹, even with the effective-sample correction of
+:func:`scanvib.identify.effective_n`, then understates the spread of b_t/m_t
+and c_t/m_t several times (on 60 seeded synthetic rigs its 95 % intervals
+held the truth in 30 % and 20 % of the draws). The covariance is therefore the
+cluster-robust sandwich with one cluster per shooting segment
+(:func:`_cluster_covariance`), floored by the plain one. The intervals that
+:func:`scanvib.identify.identify` reports add a model-error term on top.
 """
 
 from __future__ import annotations
@@ -278,6 +284,9 @@ class FitResult:
         Starting point.
     message : str
         The optimiser's termination message.
+    clusters : int
+        Shooting segments that carried residual rows (the clusters of the
+        robust covariance).
     """
 
     theta: dict[str, Estimate]
@@ -295,6 +304,7 @@ class FitResult:
     masks: list[np.ndarray]
     start: dict[str, float]
     message: str
+    clusters: int = 0
 
 
 def refine(
@@ -370,8 +380,13 @@ def _result(problem: Problem, fit: Any, start: dict[str, float]) -> FitResult:
     rel = np.concatenate([p[0] for p in problem._last[2]])  # type: ignore[index]
     n_states = 2 * sum(p.starts.size for p in problem.preps)
     s2 = float(r @ r) / max(1.0, r.size - problem.n_y - n_states)
-    cov = np.linalg.pinv(J.T @ J) * s2 * rel.size / effective_n(rel)
-    se = np.sqrt(np.maximum(np.diag(cov), 0.0)) * problem.scale
+    A = np.linalg.pinv(J.T @ J)
+    cov_iid = A * s2 * rel.size / effective_n(rel)
+    cov_rob, clusters = _cluster_covariance(problem, J, r, A)
+    # The larger of the two per parameter: the robust one is the honest one, the other a floor
+    # for when there are too few segments for it.
+    var = np.maximum(np.diag(cov_iid), np.diag(cov_rob))
+    se = np.sqrt(np.maximum(var, 0.0)) * problem.scale
     method = "multiple-shooting simulation of rel_acc fitted to the measured (least_squares)"
     theta = {n: Estimate(values[n], Z95 * float(se[i]), method) for i, n in enumerate(NAMES)}
     model, measured, masks = [], [], []
@@ -392,4 +407,34 @@ def _result(problem: Problem, fit: Any, start: dict[str, float]) -> FitResult:
         evaluations=problem.evaluations, iterations=int(fit.nfev),
         segments=sum(p.starts.size for p in problem.preps), model=model, measured=measured,
         masks=masks, start=start, message=str(fit.message),
+        clusters=clusters,
     )  # fmt: skip
+
+
+def segment_ids(problem: Problem) -> np.ndarray:
+    """The shooting segment (numbered over all logs) of every row of the outer residual."""
+    ids, base = [], 0
+    for (_, _, seg, _), p in zip(problem.rows, problem.preps, strict=True):
+        ids += [seg + base, seg[::VEL_STRIDE] + base]
+        base += int(p.starts.size)
+    return np.concatenate(ids)
+
+
+def _cluster_covariance(problem: Problem, J: np.ndarray, r: np.ndarray,
+                        A: np.ndarray) -> tuple[np.ndarray, int]:  # fmt: skip
+    """Cluster-robust (sandwich) covariance of the outer parameters, one cluster per segment.
+
+    A·(Σ_c g_c g_cᵀ)·A · C/(C-1) with A = (JᵀJ)⁻¹ (given), g_c = J_cᵀ r_c the
+    score of cluster c (the rows of one shooting segment) and C the clusters.
+    It needs neither white nor homoscedastic residuals: whatever
+    the residual's correlation within a segment (sensor filtering, encoder
+    quantization, the model's own error at the dead zone's switches), each
+    segment's score J_cᵀ r_c enters as one independent draw. Returns the
+    covariance (scaled units) and the number C of segments with rows.
+    """
+    ids = segment_ids(problem)
+    scores = np.zeros((int(ids.max()) + 1, J.shape[1]))
+    np.add.at(scores, ids, J * r[:, None])
+    used = int(np.count_nonzero(np.any(scores != 0.0, axis=1)))
+    meat = scores.T @ scores * used / max(1, used - 1)
+    return A @ meat @ A, used

@@ -18,33 +18,72 @@ other command. :func:`write_report` writes, into a folder:
 
 from __future__ import annotations
 
+import json
 import math
+import tomllib
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import tomli_w
 from scipy import signal
 
-from .config import to_toml
+from .config import apply, preset
+from .errors import ScanvibError
 from .files import prepare_dir, provenance, write_json, write_text
-from .identify import Identification
+from .identify import Identification, IdentifyError
 
 #: Unit of each plant ratio.
 UNITS = {"bt_mt": "m/s² per input unit", "ct_mt": "1/s", "ks_ms": "1/s²", "cs_ms": "1/s",
          "d": "m/s²"}  # fmt: skip
 
 
+def _comment(text: str) -> str:
+    """``text`` safe inside a TOML comment: one line, printable ASCII (JSON escapes)."""
+    return json.dumps(text)[1:-1]
+
+
 def params_toml(result: Identification) -> str:
-    """The configuration TOML with the identified plant and a comment header."""
+    """The configuration TOML with the identified plant and a comment header.
+
+    The body is one dict, the keys of the identified configuration that take
+    effect (:func:`scanvib.effect.effective_dict`; ``scanvib config`` lists
+    the others), written by ``tomli_w``, so every section appears once and
+    no key is refused as ineffective when the file is loaded. The header is
+    comments only, with file names escaped (a newline in a name cannot start
+    a table). The text is read back, rebuilt on the ``paper`` preset with
+    every key counted as set (stricter than :func:`scanvib.config.build`,
+    which counts only keys that change the preset) and compared with the
+    identified configuration before it is returned, so a file that scanvib
+    cannot load is never written.
+
+    Raises
+    ------
+    IdentifyError
+        If the text does not load back as the identified configuration.
+    """
+    from .effect import check_settings, effective_dict
+
     e = result.estimates
+    logs = ", ".join(g.source for g in result.logs)
     lines = [
         f"# scanvib identify, {datetime.now(UTC).strftime('%Y-%m-%d %H:%M UTC')}",
-        f"# logs: {', '.join(g.source for g in result.logs)}",
+        f"# logs: {_comment(logs)}",
         *(f"# {n} = {e[n].value:.6g} ± {e[n].half_width:.2g} (95 %)" for n in e),
         "",
     ]
-    return "\n".join(lines) + to_toml(result.config)
+    body = effective_dict(result.config)
+    text = "\n".join(lines) + tomli_w.dumps(body)
+    try:
+        data = tomllib.loads(text)
+        back = apply(preset("paper"), data)
+        check_settings(back, [f"{s}.{k}" for s, entries in data.items() for k in entries])
+    except (tomllib.TOMLDecodeError, ScanvibError) as exc:
+        raise IdentifyError(f"the identified configuration does not load back: {exc}") from None
+    if effective_dict(back) != body:
+        raise IdentifyError("the identified configuration does not load back unchanged")
+    return text
 
 
 def _fmt(est: dict[str, Any] | None) -> str:
@@ -133,8 +172,9 @@ def _markdown(result: Identification, summary: dict[str, Any]) -> str:
     lines += [
         "", "The Welch estimates are spectral only: the dead zone lowers the apparent",
         "frequency of small oscillations and the resolution bounds the width, so they",
-        "are shown for comparison. The intervals are statistical (residual covariance);",
-        "errors of the model itself are not in them.", "",
+        "are shown for comparison. The final intervals combine the fit's cluster-robust",
+        "standard error with its distance to the independent drive or ring-down estimate",
+        "(a model-error term); see `scanvib.identify`.", "",
         "## Sensors", "",
         f"- input delay: {drive.delay} samples",
         *(f"- log {i + 1}: drive accelerometer offset {c.drive_offset:+.4g} m/s², scale error "

@@ -24,10 +24,23 @@ Each row holds the readings taken at time t *before* u of that row is
 applied (the convention of the sampled simulator); ``identify`` detects a
 different alignment of u by up to three samples.
 
-Refused with a one-line :class:`LogError`: an unreadable or empty file, a
-missing column, a row with the wrong number of fields, a non-numeric or
-non-finite (NaN, inf) value, time that does not increase, a gap of more than
-:data:`MAX_GAP` median steps, and too few rows. Non-uniform sampling is
+A UTF-8 byte-order mark at the start (as spreadsheet programs write it) is
+accepted.
+
+Refused with a one-line :class:`LogError` (a :class:`~scanvib.errors.ConfigError`):
+an unreadable, empty, binary or non-UTF-8 file, one that is not a regular
+file, a file too big to read on this machine (its size is checked with
+:func:`scanvib.budget.check_cost` before it is read), a missing column, a row
+with the wrong number of fields, a non-numeric or non-finite (NaN, inf)
+value, a value outside the physical range of its column
+(:data:`VALUE_LIMITS`), time that does not increase, a gap of more than
+:data:`MAX_GAP` median steps, and too few rows.
+
+Physical ranges (:data:`VALUE_LIMITS`, |value| at most): t 1e7 s (116 days),
+u 1e6 input units, drive_vel 100 m/s, drive_acc and head_acc 1e5 m/s²
+(about 10 000 g), drive_pos 1e3 m; any other column 1e9. They are far beyond
+any rig of this kind and keep every later sum of squares finite; a reading
+outside them is a broken export, not a measurement. Non-uniform sampling is
 resampled onto a uniform grid at the median step (linear interpolation, u
 held) with a :class:`LogWarning` that says by how much the steps varied.
 """
@@ -36,6 +49,7 @@ from __future__ import annotations
 
 import csv
 import math
+import stat
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -43,7 +57,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import ScanvibError
+from .budget import check_cost, format_bytes, memory_limit, time_limit
+from .errors import ConfigError
 from .files import write_csv
 
 #: Required columns, in file order.
@@ -56,9 +71,27 @@ MIN_ROWS = 100
 MAX_GAP = 10.0
 #: Relative step variation below which a log counts as uniform (float rounding).
 UNIFORM_TOL = 1e-6
+#: Largest |value| of each column (SI units; the module docstring explains them).
+VALUE_LIMITS = {"t": 1e7, "u": 1e6, "drive_vel": 100.0, "drive_acc": 1e5, "head_acc": 1e5,
+                "drive_pos": 1e3}  # fmt: skip
+#: Largest |value| of a column without a limit of its own.
+DEFAULT_LIMIT = 1e9
+#: Units of the columns, for messages.
+UNITS = {"t": "s", "u": "input units", "drive_vel": "m/s", "drive_acc": "m/s²",
+         "head_acc": "m/s²", "drive_pos": "m"}  # fmt: skip
+#: Highest sample rate of a log or test plan, Hz. The head modes of these rigs lie below
+#: 100 Hz (k_s/m_s up to 4e5 1/s²) and their accelerometers' bandwidths below 10 kHz, so a
+#: faster time base only multiplies the work (and a 1 GHz one is a unit error: ns for s).
+MAX_RATE = 1e5
+#: Lowest sample rate of a log or test plan, Hz (a 0.5 Hz mode needs rate/4 above it).
+MIN_RATE = 10.0
+#: Peak memory of reading a CSV, per byte of file (text, lines, fields, floats; pessimistic).
+BYTES_PER_FILE_BYTE = 16.0
+#: Compute time of reading a CSV, per byte of file, s (about 3x the measured rate).
+SECONDS_PER_FILE_BYTE = 3e-7
 
 
-class LogError(ScanvibError):
+class LogError(ConfigError):
     """A log file is unusable (one line; CLI exit status 2)."""
 
 
@@ -137,17 +170,62 @@ def parse_columns(items: Sequence[str] | None) -> dict[str, str]:
     return out
 
 
-def _read_rows(path: Path) -> tuple[list[str], list[list[str]]]:
+def check_file_size(path: Path, what: str = "log") -> int:
+    """Refuse a file that is not a regular file or too big to read (before reading it).
+
+    Returns its size in bytes.
+
+    Raises
+    ------
+    LogError
+        If the file cannot be inspected or is not a regular file.
+    ParameterError
+        If reading it would take more memory or time than
+        :func:`scanvib.budget.check_cost` allows.
+    """
+    name = str(path)
     try:
-        with path.open(newline="", encoding="utf-8") as handle:
-            lines = [line for line in handle if line.strip() and not line.lstrip().startswith("#")]
+        info = path.stat()
     except OSError as exc:
-        raise LogError(f"log {str(path)!r} cannot be read: {exc.strerror}") from None
-    except UnicodeDecodeError:
-        raise LogError(f"log {str(path)!r} is not a text CSV file") from None
-    rows = list(csv.reader(lines))
+        raise LogError(f"{what} {name!r} cannot be read: {exc.strerror}") from None
+    if not stat.S_ISREG(info.st_mode):
+        raise LogError(f"{what} {name!r} is not a regular file; allowed: a CSV file")
+    size = int(info.st_size)
+    largest = min(memory_limit() / BYTES_PER_FILE_BYTE, time_limit() / SECONDS_PER_FILE_BYTE)
+    check_cost(
+        f"{what} {name!r} ({format_bytes(size)})",
+        nbytes=size * BYTES_PER_FILE_BYTE,
+        seconds=size * SECONDS_PER_FILE_BYTE,
+        allowed=f"a file of at most {format_bytes(largest)} on this machine; split the log",
+    )
+    return size
+
+
+def _read_rows(path: Path) -> tuple[list[str], list[list[str]]]:
+    name = str(path)
+    check_file_size(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise LogError(f"log {name!r} cannot be read: {exc.strerror}") from None
+    if b"\x00" in raw:
+        raise LogError(f"log {name!r} is a binary file (it holds NUL bytes); allowed: a text CSV")
+    try:
+        text = raw.decode("utf-8-sig")  # a leading byte-order mark is dropped
+    except UnicodeDecodeError as exc:
+        raise LogError(
+            f"log {name!r} is not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start}); "
+            "allowed: a UTF-8 CSV file"
+        ) from None
+    del raw
+    lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
+    del text
+    try:
+        rows = list(csv.reader(lines))
+    except csv.Error as exc:
+        raise LogError(f"log {name!r} is not a valid CSV file ({exc})") from None
     if not rows:
-        raise LogError(f"log {str(path)!r} is empty")
+        raise LogError(f"log {name!r} is empty")
     return [h.strip() for h in rows[0]], rows[1:]
 
 
@@ -160,7 +238,8 @@ def read_table(
 ) -> dict[str, np.ndarray]:
     """Read the named columns of a CSV file, with every refusal of the module docstring.
 
-    Returns name → values; time is checked to increase strictly (column ``t``).
+    Returns name → values; time is checked to increase strictly (column ``t``),
+    every value to lie in its column's range (:data:`VALUE_LIMITS`).
     """
     path = Path(path)
     name = str(path)
@@ -176,6 +255,8 @@ def read_table(
             raise LogError(
                 f"log {name!r} has no column {wanted!r} (header: {','.join(header)}){hint}"
             )
+    cols = list(index)
+    limits = [VALUE_LIMITS.get(col, DEFAULT_LIMIT) for col in cols]
     data = np.empty((len(rows), len(index)))
     for i, row in enumerate(rows):
         if len(row) != len(header):
@@ -193,6 +274,12 @@ def read_table(
                 raise LogError(
                     f"log {name!r}: row {i + 1} has a non-finite value in column "
                     f"{header[k]!r} ({row[k].strip()}); remove or repair the row"
+                )
+            if abs(value) > limits[j]:
+                col = cols[j]
+                raise LogError(
+                    f"log {name!r}: row {i + 1}, column {header[k]!r} = {row[k].strip()} is out "
+                    f"of range; allowed: |{col}| <= {limits[j]:g} {UNITS.get(col, '')}".rstrip()
                 )
             data[i, j] = value
     if len(rows) < min_rows:
@@ -283,6 +370,37 @@ def read_log(
         drive_acc=values["drive_acc"], head_acc=values["head_acc"],
         drive_pos=values.get("drive_pos"), source=str(path), jitter=jitter,
     )  # fmt: skip
+
+
+def check_values(log: Log) -> None:
+    """Refuse a log (read or built in memory) with a non-finite or out-of-range value.
+
+    The same ranges as :func:`read_table` (:data:`VALUE_LIMITS`); rows count from 1.
+
+    Raises
+    ------
+    LogError
+        Naming the column, row and value and the allowed range.
+    """
+    cols, data = log.table()
+    for j, col in enumerate(cols):
+        limit = VALUE_LIMITS.get(col, DEFAULT_LIMIT)
+        bad = np.flatnonzero(~(np.abs(data[:, j]) <= limit))
+        if bad.size:
+            i = int(bad[0])
+            raise LogError(
+                f"log {log.source!r}: row {i + 1}, column {col!r} = {data[i, j]:g} is out of "
+                f"range; allowed: |{col}| <= {limit:g} {UNITS.get(col, '')}".rstrip()
+            )
+
+
+def check_rate(rate: float, what: str) -> None:
+    """Refuse a sample rate outside :data:`MIN_RATE` .. :data:`MAX_RATE` (``what`` names it)."""
+    if not (math.isfinite(rate) and MIN_RATE <= rate <= MAX_RATE):
+        raise LogError(
+            f"{what} is sampled at {rate:.6g} Hz, out of range; allowed: {MIN_RATE:g} Hz to "
+            f"{MAX_RATE:g} Hz (check the unit of the t column: seconds)"
+        )
 
 
 def read_input(

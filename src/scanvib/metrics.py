@@ -2,8 +2,8 @@
 
 The scan window runs from ``simulation.window_start`` to the end of the run;
 vibration is measured there, on the relative acceleration x̃̈_s, because in
-steady scanning x̃_s may sit anywhere inside the dead band (EQUATIONS.md,
-inconsistency 4).
+steady scanning x̃_s may sit anywhere inside the dead band (docs/model.md,
+"Vibration is not offset").
 
 ============================ ======= ==========================================
 metric                        unit    definition

@@ -29,6 +29,17 @@ FOLLOW_TOLERANCE = 0.01  # |ẋ_t - v_td| ≤ 1% of V_d over the scan window
 FAR_LARGER_RATIO = 10.0  # "far larger": at least an order of magnitude
 #: Length of the extra long run that looks past the paper's 3 s, in s.
 LONG_RUN = 60.0
+#: The config fields the study sets itself in every run (:func:`paper_runs`), so a
+#: user's value of one of them would have no effect: the controller kind (each
+#: run is either Eq. (17) or passive), β (5, 10, 160 of Fig. 4), the
+#: feed-forward (off, and on only in ``beta_160_ff``) and the passive input
+#: (velocity-matched, and the literal 29.2). α, T, the plant, the reference and
+#: the time grid are the user's. The long run's duration, window and
+#: save_every are the study's too, but the user's ``simulation.duration`` etc.
+#: set the six other runs, so they take effect and are not listed.
+STUDY_SETS: frozenset[str] = frozenset(
+    {"controller.kind", "controller.beta", "controller.feedforward", "controller.passive_input"}
+)
 
 
 @dataclass(frozen=True)
@@ -181,8 +192,37 @@ def _fmt_time(value: float | None) -> str:
     return "not settled" if value is None else f"{value:.3f} s"
 
 
+def check_study(base: Config) -> None:
+    """Refuse a study whose runs would not fit in memory or time (before any run).
+
+    Every run of :func:`paper_runs` must fit alone
+    (:func:`scanvib.budget.check_run`), and all of them together, as the
+    study keeps every trajectory for its figures.
+
+    Raises
+    ------
+    ParameterError
+        Naming the field that drives the cost, the estimate and the limit.
+    """
+    from .budget import check_cost, check_run, run_cost
+
+    runs = paper_runs(base)
+    for run in runs:
+        check_run(run.config)
+    costs = [run_cost(run.config) for run in runs]
+    sim = base.simulation
+    check_cost(
+        f"the paper study ({len(runs)} runs at simulation.dt = {sim.dt:g} s, one of them "
+        f"{LONG_RUN:g} s long)",
+        nbytes=sum(c[0] for c in costs),
+        seconds=sum(c[1] for c in costs),
+        allowed="a larger simulation.dt or a shorter simulation.duration",
+    )
+
+
 def run_study(base: Config, progress: Callable[[str], None] | None = None) -> Study:
-    """Simulate every run of :func:`paper_runs` and check the claims."""
+    """Simulate every run of :func:`paper_runs` and check the claims (after :func:`check_study`)."""
+    check_study(base)
     runs = paper_runs(base)
     results: dict[str, SimulationResult] = {}
     metrics: dict[str, dict[str, float | None]] = {}
@@ -308,7 +348,7 @@ def _report(study: Study, figures: list[tuple[str, str]], base: Config) -> str:
         lines.append(f"| {run.name} | {run.description} | " + " | ".join(cells) + " |")
     lines += [
         "",
-        "## How the paper's inconsistencies were handled (EQUATIONS.md)",
+        "## How the paper's inconsistencies were handled (scanvib docs/model.md, section 9)",
         "",
         "1. **Passive input.** The printed u = 29.2 gives a final speed (b_t/c_t)·u = 29.2 m/s "
         f"with Table 2; measured at the end of the run: {lit_speed:.3g} m/s "
@@ -320,8 +360,8 @@ def _report(study: Study, figures: list[tuple[str, str]], base: Config) -> str:
         f"gives {ff['speed_error_final']:.3g} m/s and vib_rms {ff['vib_rms']:.3g} m/s² "
         f"(without: {c160['vib_rms']:.3g} m/s²).",
         "3. **A_z and the sign of c_t/m_t in Eq. (15)** are not copied from the extraction; the "
-        "simulator integrates Eqs. (1)-(3), (10), (11) and (17) directly, as EQUATIONS.md "
-        "rebuilds them.",
+        "simulator integrates Eqs. (1)-(3), (10), (11) and (17) directly, with the signs "
+        "of docs/model.md.",
         "4. **Vibration is not offset.** Vibration is measured on x̃̈_s (RMS and peak over the "
         "scan window) and on the detrended x̃_s, because x̃_s may rest anywhere in the dead band "
         f"|x̃_s| ≤ d/(k_s/m_s) = {1e3 * p.d / p.ks_ms:.3g} mm.",
@@ -345,7 +385,10 @@ def write_study(study: Study, base: Config, out: str | Path) -> list[Path]:
     out = prepare_dir(out)
     figures = _figures(study, out)
     write_text(out / "metrics.csv", _metrics_csv(study))
-    runs = {run.name: run.config.to_dict() for run in study.runs}
+    from .effect import effective_dict
+
+    # Each run as it was run: only the fields that took effect in it.
+    runs = {run.name: effective_dict(run.config) for run in study.runs}
     write_json(
         out / "params.json",
         provenance(

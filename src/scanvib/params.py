@@ -204,8 +204,10 @@ class SimulationParams(Validated):
             )
         if self.window_start >= self.duration:
             raise ParameterError(
-                f"simulation.window_start = {self.window_start!r} is out of range; "
-                f"allowed: < simulation.duration = {self.duration!r}"
+                f"simulation.duration = {self.duration:g} s leaves no scan window: the metrics "
+                f"window starts at simulation.window_start = {self.window_start:g} s; allowed: "
+                f"simulation.duration > {self.window_start:g} s, or a simulation.window_start "
+                f"below {self.duration:g} s"
             )
 
     @property
@@ -415,6 +417,13 @@ class Config:
     faults: FaultParams = field(default_factory=FaultParams)
 
     def __post_init__(self) -> None:
+        f, duration = self.faults, self.simulation.duration
+        if f.kind != "none" and f.start >= duration:
+            raise ParameterError(
+                f"faults.start = {f.start:g} s is out of range: the run ends at "
+                f"simulation.duration = {duration:g} s, so the fault would never act; "
+                f"allowed: faults.start < {duration:g} s"
+            )
         if self.controller.sample_rate > 0:
             return
         rig = {

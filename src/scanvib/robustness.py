@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 
 from . import __version__
+from .budget import check_cost, check_run, memory_limit, run_cost
 from .errors import ParameterError, SimulationError
 from .experiment import EXPERIMENT_DEFAULTS, extra_metrics
 from .files import csv_text, prepare_dir, provenance, write_json, write_text
@@ -63,6 +64,10 @@ ROBUSTNESS_DEFAULTS: dict[str, dict[str, Any]] = {
     **EXPERIMENT_DEFAULTS,
     "simulation": {"duration": 3.0, "window_start": 1.0},
 }
+#: The config fields the study sets itself in every Monte Carlo run: the sensor
+#: seed, drawn for each run from ``--seed`` (``sensors.seed`` would set only the
+#: nominal run). The plant ratios are the user's: each run scales them.
+STUDY_SETS: frozenset[str] = frozenset({"sensors.seed"})
 #: Default number of runs and relative spread (±30 %).
 DEFAULT_RUNS, DEFAULT_SPREAD = 300, 0.3
 #: Criterion 2: second-half over first-half RMS of x̃̈_s in the scan window.
@@ -90,17 +95,44 @@ COLUMNS = (
 HALVES = ("vib_rms_first_half", "vib_rms_second_half")
 
 
-def check_options(runs: int, spread: float, seed: int, workers: int | None = None) -> None:
-    """Raise ParameterError unless runs ≥ 1, 0 ≤ spread < 1, seed ≥ 0 and workers ≥ 1."""
+#: Memory of one Monte Carlo run while the study is held: its draws, its row
+#: (a dict of :data:`COLUMNS`, then a row of the table), bytes.
+BYTES_PER_RUN = 3000.0
+
+
+def check_options(
+    runs: int,
+    spread: float,
+    seed: int,
+    workers: int | None = None,
+    base: Config | None = None,
+) -> None:
+    """Raise ParameterError unless runs ≥ 1, 0 ≤ spread < 1, seed ≥ 0 and workers ≥ 1,
+    and the study's estimated memory and time are within the limits.
+
+    The memory of the run table is checked from ``runs`` alone; with ``base``
+    the time too: ``runs`` + 1 runs of ``base`` (:func:`scanvib.budget.run_cost`;
+    a perturbed plant costs the same), spread over the workers' time is not
+    counted, as the limit is on compute.
+    """
     checks = (
-        ("--runs", runs, runs >= 1, ">= 1"),
-        ("--spread", spread, 0.0 <= spread < 1.0, "0 <= spread < 1 (a ratio must stay > 0)"),
-        ("--seed", seed, seed >= 0, ">= 0"),
-        ("--workers", workers, workers is None or workers >= 1, ">= 1"),
+        ("runs", runs, runs >= 1, ">= 1"),
+        ("spread", spread, 0.0 <= spread < 1.0, "0 <= spread < 1 (a ratio must stay > 0)"),
+        ("seed", seed, seed >= 0, ">= 0"),
+        ("workers", workers, workers is None or workers >= 1, ">= 1"),
     )
     for name, value, ok, allowed in checks:
         if not ok or (isinstance(value, float) and not math.isfinite(value)):
             raise ParameterError(f"{name} = {value!r} is out of range; allowed: {allowed}")
+    run_bytes, run_seconds = run_cost(base) if base is not None else (0.0, 0.0)
+    if base is not None:
+        check_run(base)  # one run alone, named by its field
+    check_cost(
+        f"runs = {runs}",
+        nbytes=runs * BYTES_PER_RUN + run_bytes * (workers or os.cpu_count() or 1),
+        seconds=(runs + 1) * run_seconds,
+        allowed=f"runs <= {int(memory_limit() / BYTES_PER_RUN)}, or shorter runs",
+    )
 
 
 def draw(runs: int, spread: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -216,7 +248,7 @@ def run_robustness(
     (default: all cores; 1: this process; the table does not depend on it);
     ``progress`` gets a short message before the nominal run and the batch.
     """
-    check_options(runs, spread, seed, workers)
+    check_options(runs, spread, seed, workers, base)
     if base.controller.sample_rate <= 0:
         raise ParameterError(
             f"controller.sample_rate = {base.controller.sample_rate!r} is out of range for the "
@@ -315,7 +347,8 @@ def _report(study: Robustness, info: dict[str, Any]) -> str:
         "## Stability",
         "",
         f"**{info['stable']}/{info['runs']} runs stable ({100 * info['fraction_stable']:.1f}%).** "
-        f"Unstable: {info['diverged']} diverged, {info['growing']} with growing vibration "
+        f"Unstable: {info['diverged']} failed (diverged, or refused before they started as an "
+        f"unstable loop: `diverged_at` = 0), {info['growing']} with growing vibration "
         f"(second-half RMS of x̃̈_s > {GROWTH_LIMIT:g} × the first half and above the nominal "
         f"level), {info['above_level']} above {LEVEL_LIMIT:g} × the nominal vib_rms "
         f"({n['vib_rms']:.4g} m/s²; limit cycle held by saturation and the dead zone). "

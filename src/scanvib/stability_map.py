@@ -28,6 +28,10 @@ from .params import Config, coerce_value, section_fields
 GRID_FIELDS = ("alpha", "T", "beta")
 #: Largest number of points per axis.
 MAX_POINTS = 400
+#: Largest grid value, and smallest start of a log grid (1/s or s): the linear
+#: model holds β², 1/T² and the like, and a log axis over more decades than
+#: this cannot be drawn.
+MAX_VALUE, MIN_LOG_START = 1e9, 1e-9
 #: Default grids, as CLI text.
 DEFAULT_GRIDS = {"alpha": "0:1000:51", "T": "0.005:0.5:46:log", "beta": "1:1000:46:log"}
 
@@ -97,6 +101,15 @@ def make_grid(name: str, start: Any, stop: Any, count: Any, log: bool = False) -
         )
     if log and not lo > 0.0:
         raise ParameterError(f"{name} grid start = {lo:g} is invalid for a log grid; allowed: > 0")
+    if hi > MAX_VALUE:
+        raise ParameterError(
+            f"{name} grid stop = {hi:g} is out of range; allowed: <= {MAX_VALUE:g}"
+        )
+    if log and lo < MIN_LOG_START:
+        raise ParameterError(
+            f"{name} grid start = {lo:g} is out of range for a log grid; allowed: >= "
+            f"{MIN_LOG_START:g}"
+        )
     values = np.geomspace(lo, hi, n) if log else np.linspace(lo, hi, n)
     return Grid(name, values, log)
 
@@ -124,6 +137,10 @@ def grid_from_values(name: str, values: Any) -> Grid:
         _check_value(name, f"value {i}", float(v))
     if np.any(np.diff(arr) <= 0.0):
         raise ParameterError(f"{name} grid is not strictly increasing; allowed: increasing values")
+    if float(arr[-1]) > MAX_VALUE:
+        raise ParameterError(
+            f"{name} grid value {float(arr[-1]):g} is out of range; allowed: <= {MAX_VALUE:g}"
+        )
     return Grid(name, arr, False)
 
 

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import math
 import os
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,7 +30,7 @@ from .params import SurfaceParams
 
 #: Margin on each side of the plate, as a fraction of ``length``.
 MARGIN = 0.05
-#: Most grid points a profile may use; beyond this the spacing is coarsened.
+#: Most grid points a profile may use; a finer profile is refused.
 MAX_POINTS = 2_000_000
 #: Fewest grid intervals over the span (coarsest spacing is span/MIN_INTERVALS).
 MIN_INTERVALS = 1024
@@ -110,9 +109,9 @@ def grid_spacing(params: SurfaceParams, feature: float | None = None) -> tuple[f
         dx* = min(feature, span/1024),  feature = λ/64 ('sine'), ℓ/16 ('random'),
         w/32 ('bumps'), the smallest sample interval of the file ('file'),
 
-    then dx* is raised to span/(MAX_POINTS - 1) if it would need more than
-    MAX_POINTS = 2e6 points (with a RuntimeWarning, as the features are then
-    under-resolved). The number of points is n = ⌈span/dx*⌉ + 1 and the spacing
+    and a profile that would need more than MAX_POINTS = 2e6 points is refused
+    (ParameterError naming the field), as a coarser grid would not resolve the
+    features that were asked for. The number of points is n = ⌈span/dx*⌉ + 1 and the spacing
     actually used is dx = span/(n - 1) ≤ dx*. 'none' uses n = 2.
 
     Parameters
@@ -140,13 +139,19 @@ def grid_spacing(params: SurfaceParams, feature: float | None = None) -> tuple[f
     }.get(kind, feature if feature is not None else math.inf)
     want = min(want, span / MIN_INTERVALS)
     if span / want + 1.0 > MAX_POINTS:
-        warnings.warn(
-            f"surface: a {kind!r} profile over {span:g} m needs more than {MAX_POINTS} grid "
-            "points; the grid is coarsened and the finest features are under-resolved",
-            RuntimeWarning,
-            stacklevel=3,
+        # A coarser grid would not resolve the profile the user asked for: refuse.
+        finest = span / (MAX_POINTS - 1)
+        field, value, per = {
+            "sine": ("surface.wavelength", params.wavelength, PER_WAVELENGTH),
+            "random": ("surface.correlation_length", params.correlation_length, PER_CORRELATION),
+            "bumps": ("surface.bump_width", params.bump_width, PER_SEAM),
+        }.get(kind, ("the smallest x interval of surface.file", want, 1))
+        raise ParameterError(
+            f"{field} = {value:g} m is too fine for surface.length = {params.length:g} m: "
+            f"the profile would need {span / want + 1.0:.3g} grid points, over the "
+            f"{MAX_POINTS} scanvib tabulates; allowed: {field} >= {per * finest:.3g} m, or a "
+            f"surface.length <= {params.length * (want / finest):.3g} m"
         )
-        return span / (MAX_POINTS - 1), MAX_POINTS
     n = math.ceil(span / want - 1e-9) + 1
     return span / (n - 1), n
 

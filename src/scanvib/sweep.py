@@ -13,14 +13,36 @@ A rerun with the same ``--out`` reads the manifest; if the definition is the
 same it computes only the missing chunks, otherwise it refuses with a
 one-line error instead of mixing results. When every chunk exists, the chunks
 are concatenated in order into ``--out`` (atomically), the manifest is
-marked complete and the parts folder is removed. The final file of a resumed
-sweep is therefore identical to that of an uninterrupted one.
+marked complete and the chunk files (and then the parts folder, if nothing
+else is in it) are removed. The final file of a resumed sweep is therefore
+identical to that of an uninterrupted one; a chunk file whose row count is
+not its chunk's is computed again, and the reported number of runs is the
+number of rows in the final file.
+
+``sweep.csv.lock``
+    While a sweep runs, it holds an exclusive lock (``flock``) on this file,
+    so a second sweep on the same ``--out`` is refused instead of mixing its
+    chunks with the first one's. The lock dies with its process, so a file
+    left by a killed sweep does not block the next one; it is removed when
+    the sweep ends.
+
+Before anything is built, the sweep's size is checked: the grid's axis
+lengths (their product is the number of runs), the estimated compute time of
+all runs and the memory of one chunk (:mod:`scanvib.budget`), and the disk
+space its table needs.
+
+A run that fails (diverges, or is flagged as failed by the batch kernel) is a
+row like any other, with NaN metrics, the time of the failure in
+``diverged_at`` and the reason in ``failure`` (empty for a run that
+finished); the report counts them.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import os
 import shutil
 import sys
 import time
@@ -32,16 +54,29 @@ from typing import IO, Any
 import numpy as np
 
 from .batch import simulate_many
+from .budget import check_cost, format_bytes
 from .config import _split_key
-from .errors import ConfigError, OutputError
+from .effect import check_settings
+from .errors import ConfigError, OutputError, ParameterError
 from .files import atomic_open, check_file_target, sidecar_path, write_json
-from .grid import Sweep
+from .grid import BYTES_PER_CONFIG, Sweep
 from .metrics import METRIC_NAMES
 from .runs import RunTable
 from .validation import MATCHED
 
 FORMATS = {".csv": "csv", ".parquet": "parquet"}
+#: Time of a run's failure (divergence or another reason), s; NaN if it finished.
 STATUS_COLUMN = "diverged_at"
+#: Why a run failed (empty: it finished).
+FAILURE_COLUMN = "failure"
+#: Estimated bytes of one cell of the result table on disk (a float in
+#: shortest round-trip form and its separator).
+CELL_BYTES = 24
+#: The config fields the sweep itself sets: none. Each run is the base
+#: configuration with the grid's (or samples file's) keys; every other
+#: setting takes effect as given. A key that is both set and swept is a
+#: user's question for the lead's settings check, not an override here.
+STUDY_SETS: frozenset[str] = frozenset()
 
 #: A chunk executor: takes (index, base, columns) tasks, yields (index, result).
 Executor = Callable[[Iterable[tuple[int, Any, dict[str, list[Any]]]]], Iterator[tuple[int, Any]]]
@@ -62,7 +97,31 @@ def compute_chunk(base: Any, columns: dict[str, list[Any]], parallel: bool = Tru
     for j, name in enumerate(METRIC_NAMES):
         out[name] = result.metrics[:, j].copy()
     out[STATUS_COLUMN] = result.diverged_at.copy()
+    out[FAILURE_COLUMN] = failure_reasons(result)
     return out
+
+
+def failure_reasons(result: Any) -> list[str]:
+    """Why each run of a batch result failed (``""``: it finished).
+
+    Uses the per-run reasons of the batch result when it has them (its
+    ``failure`` list), else ``"diverged"`` for each run with a finite
+    ``diverged_at``. A reason is one line; commas are kept (CSV quotes them).
+    """
+    n = len(result.diverged_at)
+    given = getattr(result, "failure", None)
+    reasons = []
+    for i in range(n):
+        text = given[i] if given is not None else None
+        if not text:
+            text = "diverged" if math.isfinite(float(result.diverged_at[i])) else ""
+        reasons.append(" ".join(str(text).split()))
+    return reasons
+
+
+def failed(chunk: dict[str, Any]) -> int:
+    """Number of failed runs in a computed chunk."""
+    return sum(1 for text in chunk[FAILURE_COLUMN] if text)
 
 
 def _cell(value: Any) -> str:
@@ -70,7 +129,12 @@ def _cell(value: Any) -> str:
         return MATCHED
     if isinstance(value, bool):
         return "true" if value else "false"
-    return repr(value) if isinstance(value, float) else str(value)
+    if isinstance(value, float):
+        return repr(value)
+    text = str(value)
+    if any(ch in text for ch in ',"\n\r'):
+        return '"' + text.replace('"', '""') + '"'
+    return text
 
 
 def csv_rows(columns: list[str], chunk: dict[str, Any]) -> str:
@@ -85,7 +149,9 @@ def _arrow_table(columns: list[str], kinds: dict[str, str], chunk: dict[str, Any
     arrays = []
     for c in columns:
         kind = kinds.get(c, "float")
-        if kind == "str":
+        if kind == "text":
+            arrays.append(pa.array([str(v) for v in chunk[c]], type=pa.string()))
+        elif kind == "str":
             arrays.append(pa.array([_cell(v) for v in chunk[c]], type=pa.string()))
         else:
             arrow_type = {"float": pa.float64(), "int": pa.int64(), "bool": pa.bool_()}[kind]
@@ -126,7 +192,12 @@ class Progress:
 
 @dataclass(frozen=True)
 class SweepReport:
-    """What a sweep did: rows written, chunks computed now and before, divergences."""
+    """What a sweep did.
+
+    ``n_runs`` is the number of rows in the final file (counted in it), ``n_chunks`` the
+    chunks, ``computed`` and ``resumed`` those computed now and found finished, ``diverged``
+    the rows of failed runs (diverged or flagged, see the module docstring).
+    """
 
     out: Path
     n_runs: int
@@ -140,6 +211,74 @@ class SweepReport:
 def parts_dir(out: Path) -> Path:
     """The folder holding the finished chunks of ``out``."""
     return out.with_name(out.name + ".parts")
+
+
+def lock_path(out: Path) -> Path:
+    """The lock file of a sweep into ``out``."""
+    return out.with_name(out.name + ".lock")
+
+
+#: First line of a sweep's lock file (so that only such a file is ever removed).
+LOCK_MARK = "scanvib sweep lock"
+
+
+@contextlib.contextmanager
+def sweep_lock(out: str | Path) -> Iterator[Path]:
+    """Hold the exclusive lock of a sweep into ``out`` (see the module docstring).
+
+    Raises
+    ------
+    OutputError
+        If another process holds it, or a file of that name that scanvib did
+        not write is in the way.
+    """
+    import fcntl
+
+    out = Path(out)
+    path = lock_path(out)
+    while True:
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+        except OSError as exc:
+            reason = exc.strerror or type(exc).__name__
+            raise OutputError(f"cannot create the sweep lock {str(path)!r}: {reason}") from None
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            raise OutputError(
+                f"another sweep is writing {str(out)!r} (it holds {path.name}); wait for it to "
+                "finish, or write to another file"
+            ) from None
+        try:  # the holder we waited for may have removed the file as it finished
+            same = os.path.samestat(os.fstat(fd), os.stat(path))
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)
+    try:
+        old = os.pread(fd, 4096, 0).decode("utf-8", "replace")
+        if old and not old.startswith(LOCK_MARK):
+            raise OutputError(
+                f"{str(path)!r} is in the way of the sweep's lock file and was not written by "
+                "scanvib; refusing to overwrite it"
+            )
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{LOCK_MARK}\npid {os.getpid()}\n".encode(), 0)
+    except OSError as exc:  # not a regular file (a FIFO, a device): not ours either
+        os.close(fd)
+        reason = exc.strerror or type(exc).__name__
+        raise OutputError(f"{str(path)!r} cannot be the sweep's lock file: {reason}") from None
+    except BaseException:
+        os.close(fd)  # not ours to remove
+        raise
+    try:
+        yield path
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(path)  # while still holding the lock
+        os.close(fd)
 
 
 def _chunk_path(parts: Path, k: int, fmt: str) -> Path:
@@ -166,11 +305,41 @@ class SweepRunner:
         self.chunk_size = chunk_size
         self.n_runs = len(sweep)
         self.n_chunks = -(-self.n_runs // chunk_size)
-        self.columns = [*sweep.keys, *METRIC_NAMES, STATUS_COLUMN]
-        self.kinds = sweep.kinds()
+        self.columns = [*sweep.keys, *METRIC_NAMES, STATUS_COLUMN, FAILURE_COLUMN]
+        self.kinds = {**sweep.kinds(), FAILURE_COLUMN: "text"}
         self.manifest_path = sidecar_path(self.out)
         self.parts = parts_dir(self.out)
+        self.lock = lock_path(self.out)
+        self.check_size()
         self.definition = {**sweep.definition(), "chunk_size": chunk_size, "format": self.fmt}
+
+    def check_size(self) -> None:
+        """Refuse a chunk that would not fit in memory, or a table that would not fit on disk.
+
+        A chunk holds one configuration and one row of results per run
+        (:data:`scanvib.grid.BYTES_PER_CONFIG`); the table needs its chunks and
+        the final file at once, about :data:`CELL_BYTES` a cell each.
+        """
+        per_chunk = min(self.chunk_size, self.n_runs)
+        check_cost(
+            f"chunk_size = {self.chunk_size} ({per_chunk} runs in memory at once)",
+            nbytes=per_chunk * (BYTES_PER_CONFIG + CELL_BYTES * len(self.columns)),
+            allowed="a smaller chunk_size",
+        )
+        need = 2.0 * self.n_runs * CELL_BYTES * len(self.columns)
+        folder = self.out.parent if str(self.out.parent) else Path(".")
+        while not folder.exists() and folder != folder.parent:
+            folder = folder.parent
+        try:
+            free = float(shutil.disk_usage(folder).free)
+        except OSError:  # pragma: no cover - the write check reports the folder
+            return
+        if need > free:
+            raise ParameterError(
+                f"the sweep table of {self.n_runs} runs is too large: with its chunks it needs "
+                f"about {format_bytes(need)} of disk, over the {format_bytes(free)} free in "
+                f"{str(folder)!r}; allowed: fewer runs, or a folder with more space"
+            )
 
     def check(self) -> dict[str, Any] | None:
         """Check ``out`` against its manifest before anything is written.
@@ -223,15 +392,49 @@ class SweepRunner:
             },
         )
 
+    def chunk_rows(self, k: int) -> int:
+        """Number of runs of chunk ``k``."""
+        return min((k + 1) * self.chunk_size, self.n_runs) - k * self.chunk_size
+
+    def _rows_in(self, path: Path) -> int:
+        """Rows of a chunk file (-1 if it cannot be read)."""
+        try:
+            if self.fmt == "csv":
+                with path.open("rb") as handle:
+                    return sum(1 for _ in handle)
+            import pyarrow.parquet as pq
+
+            return int(pq.ParquetFile(path).metadata.num_rows)
+        except Exception:  # a damaged chunk is computed again
+            return -1
+
     def _done(self) -> set[int]:
+        """The chunks whose files are complete (a file with the wrong row count is redone)."""
         if not self.parts.is_dir():
             return set()
         done = set()
         for path in self.parts.glob(f"chunk-*.{self.fmt}"):
             stem = path.stem.removeprefix("chunk-")
-            if stem.isdigit() and int(stem) < self.n_chunks:
-                done.add(int(stem))
+            k = int(stem) if stem.isdigit() else self.n_chunks
+            if k < self.n_chunks and path.is_file() and self._rows_in(path) == self.chunk_rows(k):
+                done.add(k)
         return done
+
+    def _clean_parts(self) -> None:
+        """Remove the chunk files (and their temporaries) this sweep wrote, then the
+        parts folder if it is empty; anything else in it is left alone."""
+        if not self.parts.is_dir():
+            return
+        for path in self.parts.iterdir():
+            name = path.name
+            stem = name.removeprefix(".").removeprefix("chunk-")
+            ours = name.startswith(("chunk-", ".chunk-")) and stem[:7].isdigit()
+            ours = ours and (name.endswith(f".{self.fmt}") or name.endswith(".tmp"))
+            if ours and path.is_file() and not path.is_symlink():
+                with contextlib.suppress(FileNotFoundError):
+                    path.unlink()
+        with contextlib.suppress(OSError):  # not empty: a file scanvib did not write
+            self.parts.rmdir()
 
     def tasks(self, pending: list[int]) -> Iterator[tuple[int, Any, dict[str, list[Any]]]]:
         """(chunk index, base configuration, varied columns) of each pending chunk."""
@@ -251,9 +454,16 @@ class SweepRunner:
             with atomic_open(path, "wb") as handle:
                 pq.write_table(table, handle)
 
-    def _assemble(self) -> int:
-        """Concatenate the chunks into ``out``; returns the number of diverged runs."""
-        diverged = 0
+    def _assemble(self) -> tuple[int, int]:
+        """Concatenate the chunks into ``out``; returns (rows written, failed runs).
+
+        Raises
+        ------
+        OutputError
+            If the chunks do not hold exactly one row per run (nothing is
+            then written, and the manifest stays incomplete).
+        """
+        failures = rows = 0
         paths = [_chunk_path(self.parts, k, self.fmt) for k in range(self.n_chunks)]
         if self.fmt == "csv":
             with atomic_open(self.out) as dest:
@@ -261,9 +471,11 @@ class SweepRunner:
                 for path in paths:
                     with path.open(encoding="utf-8") as src:
                         for line in src:
-                            diverged += not line.rstrip("\n").endswith(",nan")
+                            rows += 1
+                            failures += not line.rstrip("\n").endswith(",")
                             dest.write(line)
-            return diverged
+                self._check_rows(rows)
+            return rows, failures
         import pyarrow.compute as pc
         import pyarrow.parquet as pq
 
@@ -271,13 +483,27 @@ class SweepRunner:
             writer = None
             for path in paths:
                 table = pq.read_table(path)
-                diverged += int(pc.sum(pc.invert(pc.is_nan(table[STATUS_COLUMN]))).as_py() or 0)
+                rows += table.num_rows
+                failures += int(pc.sum(pc.not_equal(table[FAILURE_COLUMN], "")).as_py() or 0)
                 if writer is None:
                     writer = pq.ParquetWriter(dest, table.schema)
                 writer.write_table(table)
             if writer is not None:
                 writer.close()
-        return diverged
+            self._check_rows(rows)
+        return rows, failures
+
+    def _check_rows(self, rows: int) -> None:
+        if rows != self.n_runs:
+            raise OutputError(
+                f"the chunks of {str(self.out)!r} hold {rows} rows, not the sweep's "
+                f"{self.n_runs}; nothing was written, run the sweep again to redo them"
+            )
+
+    def rows_in_output(self) -> int:
+        """Data rows in the finished ``out`` (-1 if it cannot be read)."""
+        rows = self._rows_in(self.out)
+        return rows - 1 if self.fmt == "csv" and rows > 0 else rows
 
     def run(
         self,
@@ -297,18 +523,29 @@ class SweepRunner:
         on_chunk : callable, optional
             Called with each chunk index after its file is written (a test hook).
         """
+        with sweep_lock(self.out):
+            return self._run_locked(executor, progress, on_chunk)
+
+    def _run_locked(
+        self,
+        executor: Executor | None,
+        progress: IO[str] | None,
+        on_chunk: Callable[[int], None] | None,
+    ) -> SweepReport:
         stored = self.check()
         if stored is not None and stored.get("complete") and self.out.exists():
-            shutil.rmtree(self.parts, ignore_errors=True)
-            return SweepReport(
-                self.out, self.n_runs, self.n_chunks, 0, self.n_chunks,
-                int(stored.get("diverged") or 0), already_complete=True,
-            )  # fmt: skip
+            rows = self.rows_in_output()
+            if rows == self.n_runs:
+                self._clean_parts()
+                return SweepReport(
+                    self.out, rows, self.n_chunks, 0, self.n_chunks,
+                    int(stored.get("diverged") or 0), already_complete=True,
+                )  # fmt: skip
         self._write_manifest(complete=False)
         self.parts.mkdir(parents=True, exist_ok=True)
         done = self._done()
         pending = [k for k in range(self.n_chunks) if k not in done]
-        bar = Progress(self.n_runs, min(len(done) * self.chunk_size, self.n_runs), progress)
+        bar = Progress(self.n_runs, sum(self.chunk_rows(k) for k in done), progress)
         if executor is None:
 
             def executor(tasks):  # type: ignore[no-untyped-def]
@@ -317,16 +554,40 @@ class SweepRunner:
 
         try:
             for k, chunk in executor(self.tasks(pending)):
+                if len(chunk[STATUS_COLUMN]) != self.chunk_rows(k):
+                    raise OutputError(
+                        f"chunk {k} came back with {len(chunk[STATUS_COLUMN])} rows, not "
+                        f"{self.chunk_rows(k)}; it was not written"
+                    )
                 self._write_chunk(k, chunk)
                 bar.update(len(chunk[STATUS_COLUMN]))
                 if on_chunk is not None:
                     on_chunk(k)
         finally:
             bar.close()
-        diverged = self._assemble()
-        self._write_manifest(complete=True, diverged=diverged)
-        shutil.rmtree(self.parts, ignore_errors=True)
-        return SweepReport(self.out, self.n_runs, self.n_chunks, len(pending), len(done), diverged)
+        rows, failures = self._assemble()
+        self._write_manifest(complete=True, diverged=failures)
+        self._clean_parts()
+        return SweepReport(self.out, rows, self.n_chunks, len(pending), len(done), failures)
+
+
+def swept_keys(grid: list[str] | None = None, samples: str | Path | None = None) -> frozenset[str]:
+    """The ``section.key`` a sweep sets for each run (beside :data:`STUDY_SETS`).
+
+    A user's own setting of one of them (``--beta 99 --grid controller.beta=5,10``)
+    has no effect. The grid keys are parsed from the items; a samples file's
+    keys from its header (at most its first 64 kB are read). Unparsable items
+    give no key (the sweep itself reports them).
+    """
+    keys = {item.partition("=")[0].strip() for item in grid or () if "=" in item}
+    if samples is not None and Path(samples).is_file():  # never a FIFO or a device
+        try:
+            with Path(samples).open("rb") as handle:
+                head = handle.read(65536).decode("utf-8-sig", "replace")
+        except OSError:
+            head = ""
+        keys |= {k.strip() for k in head.splitlines()[0].split(",")} if head else set()
+    return frozenset(k for k in keys if k)
 
 
 def run_sweep(
@@ -341,6 +602,7 @@ def run_sweep(
     connect_timeout: float = 10.0,
     progress: IO[str] | None = None,
     on_chunk: Callable[[int], None] | None = None,
+    user_keys: frozenset[str] = frozenset(),
 ) -> SweepReport:
     """Define, check and run a sweep; everything is validated before any write.
 
@@ -362,10 +624,15 @@ def run_sweep(
         Seconds to wait for the Dask scheduler.
     progress, on_chunk : optional
         See :meth:`SweepRunner.run`.
+    user_keys : frozenset of str
+        The ``section.key`` the user set in ``base``; one that the sweep also
+        varies would have no effect, and is refused.
     """
     if bool(grid) == (samples is not None):
         raise ConfigError("give --grid (repeatable) or --samples FILE.csv, not both or neither")
     sweep = Sweep.from_grid(base, grid) if grid else Sweep.from_samples(base, samples)  # type: ignore[arg-type]
+    check_settings(base, user_keys, fixed=set(sweep.keys) | STUDY_SETS,
+                   fixed_why="the sweep sets it for each run")  # fmt: skip
     runner = SweepRunner(sweep, out, chunk_size)
     runner.check()
     if scheduler is None and workers is None:

@@ -69,15 +69,36 @@ from typing import Any
 
 import numpy as np
 
+from .budget import check_cost, memory_limit, time_limit
 from .errors import ParameterError
+from .logs import MAX_RATE, VALUE_LIMITS
 from .params import Config
 
 #: Share of ``speed_max`` that the plan aims at (the rest is margin for a rough model).
 SPEED_SHARE = 0.8
 #: Length of the standstill part, s.
 STANDSTILL = 1.0
-#: Shortest plan, s.
+#: Shortest plan, s (the real minimum of a plan, :func:`min_duration`, is often longer).
 MIN_DURATION = 10.0
+#: Longest plan, s (the largest time a log may hold, :data:`scanvib.logs.VALUE_LIMITS`).
+MAX_PLAN = VALUE_LIMITS["t"]
+#: Shortest rest after each part, s.
+MIN_REST = 0.5
+#: Share of the duration given to the chirp, and again to the PRBS.
+CHIRP_SHARE = 0.2
+#: Time set aside for braking after the chirp and the PRBS, s.
+BRAKE_ALLOWANCE = 2.0
+#: Rate when neither ``rate`` nor ``controller.sample_rate`` gives one, Hz.
+DEFAULT_RATE = 1000.0
+#: Largest |u| and speed limit a plan accepts (the ranges of a log's columns u and drive_vel).
+U_LIMIT = VALUE_LIMITS["u"]
+SPEED_LIMIT = VALUE_LIMITS["drive_vel"]
+#: Lowest chirp frequency, Hz.
+MIN_BAND = 0.01
+#: Peak memory of a plan per sample, bytes (arrays, CSV text; about 3x the measured need).
+BYTES_PER_SAMPLE = 400.0
+#: Compute time of a plan per sample, s (about 3x the measured 1.3e-5 s).
+SECONDS_PER_SAMPLE = 4e-5
 #: Coast after each step pulse, s.
 COAST = 0.4
 #: Default largest drive-acceleration amplitude of the chirp and the PRBS, m/s². At the head's
@@ -209,10 +230,39 @@ def mls(order: int) -> np.ndarray:
     return out
 
 
-def _check(name: str, value: float, low: float, text: str) -> float:
-    if not (isinstance(value, int | float) and math.isfinite(value) and value > low):
+def _check(name: str, value: float, low: float, text: str, high: float = math.inf) -> float:
+    """``value`` as a float if it is a finite number in (low, high], else one-line refusal."""
+    ok = isinstance(value, int | float) and not isinstance(value, bool)
+    if not (ok and math.isfinite(value) and low < value <= high):
         raise ParameterError(f"testplan {name} = {value!r} is out of range; allowed: {text}")
     return float(value)
+
+
+def _rest(duration: float, rate: float, moving: float) -> float:
+    """Length of each of the six rests of a plan of ``duration`` s (module docstring), s."""
+    h = 1.0 / rate
+    n_total = round(duration * rate)
+    return (
+        n_total * h - STANDSTILL - 2.0 * CHIRP_SHARE * duration - moving - BRAKE_ALLOWANCE
+    ) / 6.0
+
+
+def min_duration(rate: float, moving: float) -> float:
+    """The shortest plan (s, rounded up to 0.1 s) whose rests are at least :data:`MIN_REST`.
+
+    ``moving`` is the time the step pulses take without their rests. The
+    rests get what is left of the duration after the standstill, the chirp
+    and PRBS (each :data:`CHIRP_SHARE` of it), the pulses and their brakes,
+    so the minimum solves ``rest(D) = MIN_REST``; it is then checked on the
+    sample grid (and raised by 0.1 s until it holds).
+    """
+    exact = (6.0 * MIN_REST + STANDSTILL + moving + BRAKE_ALLOWANCE) / (1.0 - 2.0 * CHIRP_SHARE)
+    duration = max(MIN_DURATION, math.ceil(round(exact * 10.0, 9)) / 10.0)
+    for _ in range(1000):
+        if _rest(duration, rate, moving) >= MIN_REST:
+            break
+        duration = round(duration + 0.1, 10)
+    return duration
 
 
 def make_plan(
@@ -236,11 +286,14 @@ def make_plan(
     speed_max : float
         Largest predicted |ẋ_t|, m/s.
     duration : float
-        Length of the plan, s (at least :data:`MIN_DURATION`).
+        Length of the plan, s: at least :func:`min_duration` for these limits
+        (never below :data:`MIN_DURATION`), at most :data:`MAX_PLAN`.
     rate : float or None
-        Sample rate, Hz; ``None``: ``controller.sample_rate``, or 1000 Hz.
+        Sample rate, Hz, 0 < rate <= :data:`scanvib.logs.MAX_RATE`; ``None``:
+        ``controller.sample_rate``, or :data:`DEFAULT_RATE`.
     band : (float, float)
-        Chirp band f1 < f2, Hz; f2 also sets the PRBS half-bit 1/(2 f2).
+        Chirp band :data:`MIN_BAND` <= f1 < f2 <= rate/4, Hz; f2 also sets the
+        PRBS half-bit 1/(2 f2).
     acc_max : float
         Largest drive-acceleration amplitude b_t/m_t·|u| of the chirp and the
         PRBS, m/s² (resonance amplifies them; ``inf``: no limit; default
@@ -249,35 +302,35 @@ def make_plan(
     Raises
     ------
     ParameterError
-        For a limit, duration, rate or band out of range.
+        For a limit, duration, rate or band out of range, or a plan too big
+        for this machine (:func:`check_plan_cost`, before anything is allocated).
     """
-    u_max = _check("u_max", u_max, 0.0, "a finite number > 0")
-    speed_max = _check("speed_max", speed_max, 0.0, "a finite number > 0 m/s")
-    rate = _check("rate", rate or config.controller.sample_rate or 1000.0, 0.0, "> 0 Hz")
-    duration = _check("duration", duration, MIN_DURATION - 1e-9, f">= {MIN_DURATION:g} s")
+    u_max = _check("u_max", u_max, 0.0, f"a finite number > 0 and <= {U_LIMIT:g}", U_LIMIT)
+    speed_max = _check("speed_max", speed_max, 0.0, f"> 0 and <= {SPEED_LIMIT:g} m/s",
+                       SPEED_LIMIT)  # fmt: skip
+    if rate is None:
+        rate = config.controller.sample_rate or DEFAULT_RATE
+    rate = _check("rate", rate, 0.0, f"> 0 and <= {MAX_RATE:g} Hz", MAX_RATE)
+    duration = _check("duration", duration, 0.0, f"> 0 and <= {MAX_PLAN:g} s", MAX_PLAN)
     if not (isinstance(acc_max, int | float) and acc_max > 0):
         raise ParameterError(f"testplan acc_max = {acc_max!r} is out of range; allowed: > 0")
-    f1, f2 = (float(f) for f in band)
-    if not (0.0 < f1 < f2 <= 0.25 * rate and math.isfinite(f2)):
-        raise ParameterError(
-            f"testplan band = {f1:g}:{f2:g} Hz is out of range; "
-            f"allowed: 0 < f1 < f2 <= rate/4 = {0.25 * rate:g} Hz"
-        )
+    f1, f2 = check_band(band, rate)
+    n_total = round(duration * rate)
+    check_plan_cost(duration, rate)
     h, bt = 1.0 / rate, config.plant.bt_mt
     target = SPEED_SHARE * speed_max
     amp_cap = min(u_max, acc_max / bt)
     b = _Builder(config, h)
     b.hold("standstill", 0.0, STANDSTILL)
-    n_total = round(duration * rate)
-    t_chirp = t_prbs = 0.2 * duration
+    t_chirp = t_prbs = CHIRP_SHARE * duration
     levels = (u_max, -u_max, 0.5 * u_max, -0.5 * u_max)
     # Rest time: what is left after the moves, shared by six rests (4 steps, chirp, PRBS).
     moving = _dry_run_steps(config, h, levels, target, u_max)
-    rest = (n_total * h - STANDSTILL - t_chirp - t_prbs - moving - 2.0) / 6.0
-    if rest < 0.5:
+    rest = _rest(duration, rate, moving)
+    if rest < MIN_REST:
         raise ParameterError(
-            f"testplan duration = {duration:g} s is too short for these limits; "
-            f"allowed: >= {duration - 6 * (rest - 0.5):.3g} s"
+            f"testplan duration = {duration:g} s is too short for this plan; "
+            f"allowed: >= {min_duration(rate, moving):g} s"
         )
     for i, level in enumerate(levels):
         start = b.n
@@ -299,6 +352,26 @@ def make_plan(
     limits = {"u_max": u_max, "speed_max_m_s": speed_max, "rate_hz": rate, "band_hz": [f1, f2],
               "acc_max_m_s2": acc_max, "bt_mt": bt, "ct_mt": config.plant.ct_mt}  # fmt: skip
     return TestPlan(h * np.arange(u.size), u, b.parts, speed, position, limits)
+
+
+def shortest_duration(config: Config, *, u_max: float, speed_max: float,
+                      rate: float | None = None) -> float:  # fmt: skip
+    """The shortest ``duration`` (s) :func:`make_plan` accepts for these limits.
+
+    Raises
+    ------
+    ParameterError
+        For a limit or rate out of range (as :func:`make_plan`).
+    """
+    u_max = _check("u_max", u_max, 0.0, f"a finite number > 0 and <= {U_LIMIT:g}", U_LIMIT)
+    speed_max = _check("speed_max", speed_max, 0.0, f"> 0 and <= {SPEED_LIMIT:g} m/s",
+                       SPEED_LIMIT)  # fmt: skip
+    if rate is None:
+        rate = config.controller.sample_rate or DEFAULT_RATE
+    rate = _check("rate", rate, 0.0, f"> 0 and <= {MAX_RATE:g} Hz", MAX_RATE)
+    levels = (u_max, -u_max, 0.5 * u_max, -0.5 * u_max)
+    moving = _dry_run_steps(config, 1.0 / rate, levels, SPEED_SHARE * speed_max, u_max)
+    return min_duration(rate, moving)
 
 
 def _dry_run_steps(config: Config, h: float, levels: tuple[float, ...], target: float,
@@ -353,12 +426,62 @@ def _add_prbs(b: _Builder, f2: float, seconds: float, target: float, amp_cap: fl
                     b.n * b.h))  # fmt: skip
 
 
+def check_band(band: tuple[float, float], rate: float | None = None) -> tuple[float, float]:
+    """Check a chirp band (f1, f2) in Hz: ``MIN_BAND <= f1 < f2``, and ``f2 <= rate/4`` if given.
+
+    Raises
+    ------
+    ParameterError
+        One line naming the band and the allowed range (reversed, NaN,
+        infinite, negative, zero or too high bands alike).
+    """
+    try:
+        f1, f2 = (float(f) for f in band)
+    except (TypeError, ValueError):
+        raise ParameterError(
+            f"testplan band = {band!r} is invalid; allowed: two frequencies F1:F2 in Hz"
+        ) from None
+    top = math.inf if rate is None else 0.25 * rate
+    top_text = "" if rate is None else f" <= rate/4 = {top:g} Hz"
+    if not (math.isfinite(f1) and math.isfinite(f2) and MIN_BAND <= f1 < f2 <= top):
+        raise ParameterError(
+            f"testplan band = {f1:g}:{f2:g} Hz is out of range; "
+            f"allowed: {MIN_BAND:g} Hz <= f1 < f2{top_text} (finite)"
+        )
+    return f1, f2
+
+
+def check_plan_cost(duration: float, rate: float) -> None:
+    """Refuse a plan whose samples would take more memory or time than the machine allows.
+
+    Raises
+    ------
+    ParameterError
+        From :func:`scanvib.budget.check_cost`, naming the duration and rate.
+    """
+    n = duration * rate
+    largest = min(memory_limit() / BYTES_PER_SAMPLE, time_limit() / SECONDS_PER_SAMPLE)
+    check_cost(
+        f"testplan duration = {duration:g} s at rate = {rate:g} Hz ({n:.3g} samples)",
+        nbytes=n * BYTES_PER_SAMPLE,
+        seconds=n * SECONDS_PER_SAMPLE,
+        allowed=f"duration × rate <= {largest:.3g} samples on this machine",
+    )
+
+
 def parse_band(text: str) -> tuple[float, float]:
-    """``"f1:f2"`` (Hz) → (f1, f2); the range itself is checked by :func:`make_plan`."""
+    """``"f1:f2"`` (Hz) → (f1, f2), checked by :func:`check_band` (without the rate).
+
+    Raises
+    ------
+    ParameterError
+        One line, for text that is not two numbers or a band out of range.
+    """
     parts = text.split(":")
     try:
         if len(parts) != 2:
             raise ValueError
-        return float(parts[0]), float(parts[1])
+        band = float(parts[0]), float(parts[1])
     except ValueError:
         raise ParameterError(f"testplan band {text!r} is invalid; allowed: F1:F2 in Hz") from None
+    return check_band(band)

@@ -19,7 +19,7 @@ V_td = [v_td, v̇_td, v̈_td]ᵀ. From Eqs. (1), (5), (11), (12) (Appendices A, 
     C   = [[0, 0, 0, 0],
            [αA₁, αA₂, α(A₃ − β c_t/m_t), α(A₄ − β − c_t/m_t)]]
     D   = [[0, 0, 0], [−β c_t/m_t, α − β − c_t/m_t, −1]]
-    A_z = companion of s⁴ + A₄s³ + A₃s² + A₂s + A₁ (Eq. 14; EQUATIONS.md)
+    A_z = companion of s⁴ + A₄s³ + A₃s² + A₂s + A₁ (Eq. 14; docs/model.md, section 7)
     B_z = [[0, 0], [0, 0], [0, 0], [0, −1]]     D_z = [[0, 0, 0]]*3 + [[0, −1, 0]]
 
 With Eq. (17), B(u̇ + βu) = −[[0, 0], [β², 2β]] x (Eq. 18), and with
@@ -51,7 +51,7 @@ Readings chosen where the paper is ambiguous
    depends on β (and grows worse with it).
 3. D_z is the matrix on V_td in ż; the paper prints it as C_z in (15)-(16) and
    names it D_z in the proof. B_z acts on x (2 columns); its sign was derived.
-4. A_z is the companion matrix of Eq. (14) as EQUATIONS.md rebuilds it (α in
+4. A_z is the companion matrix of Eq. (14) (docs/model.md, section 7; α in
    A₄), not the printed one, which places α differently.
 5. ρ̄12 is used as printed in Theorem 1 (with 2β⁻²ρ̄1). The proof's Eq. (26)
    also shows ρ̄3 and ρ̄7, which Theorem 1 never defines; they are left out.
@@ -85,7 +85,7 @@ READINGS = (
     "calls them independent of β).",
     "D_z is the matrix on V_td = [v_td, v̇_td, v̈_td] in ż (printed as C_z in Eqs. 15-16); "
     "B_z acts on x; signs derived.",
-    "A_z is the companion matrix of Eq. (14) (EQUATIONS.md), not the printed one.",
+    "A_z is the companion matrix of Eq. (14) (docs/model.md), not the printed one.",
     "ρ̄12 as printed in Theorem 1 (2β⁻²ρ̄1); ρ̄3, ρ̄7 of Eq. (26) are undefined and left out.",
     "Matrices of the paper's loop without feed-forward (it changes only D).",
     "Smallest β: first crossing on a geometric grid, refined by bisection.",
@@ -152,6 +152,13 @@ def error_system(config: Config) -> ErrorSystem:
     return ErrorSystem(A, B, C, D, A_closed, a_z(config), B_z, D_z, A_beta, B_beta, beta)
 
 
+#: Eigenvalue range of a Lyapunov weight: Eq. (22) squares P, which scales with Q.
+WEIGHT_LIMITS = (1e-100, 1e100)
+#: Range of the β search, 1/s: Eq. (22) divides by β², and the error system
+#: holds β² (the controller's own range is only β > 0).
+BETA_SEARCH_LIMITS = (1e-6, 1e9)
+
+
 def _weight(Q: Any, n: int, name: str) -> np.ndarray:
     """Validate a Lyapunov weight: n×n, finite, symmetric, positive definite."""
     if Q is None:
@@ -167,10 +174,18 @@ def _weight(Q: Any, n: int, name: str) -> np.ndarray:
         raise ParameterError(
             f"{name} is not symmetric; allowed: a symmetric positive definite matrix"
         )
-    lam = float(np.min(np.linalg.eigvalsh(Q)))
+    eig = np.linalg.eigvalsh(Q)
+    lam = float(np.min(eig))
     if not lam > 0.0:
         raise ParameterError(
             f"{name} has smallest eigenvalue {lam:g}; allowed: a positive definite matrix (> 0)"
+        )
+    lo, hi = WEIGHT_LIMITS
+    if not (lo <= lam and float(np.max(eig)) <= hi):
+        raise ParameterError(
+            f"{name} has eigenvalues {lam:g} .. {float(np.max(eig)):g}; allowed: from {lo:g} to "
+            f"{hi:g} (the Lyapunov solution scales with the weight and its square must stay a "
+            "finite, non-zero number)"
         )
     return Q
 
@@ -323,9 +338,11 @@ def _passes(rho: dict[str, float]) -> bool:
 
 def _check_range(beta_range: tuple[float, float]) -> tuple[float, float]:
     lo, hi = (float(v) for v in beta_range)
-    if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo < hi):
+    low, high = BETA_SEARCH_LIMITS
+    if not (math.isfinite(lo) and math.isfinite(hi) and low <= lo < hi <= high):
         raise ParameterError(
-            f"theorem1 beta range = {lo!r}:{hi!r} is invalid; allowed: finite 0 < start < stop"
+            f"theorem1 beta range = {lo!r}:{hi!r} is invalid; allowed: {low:g} <= start < stop "
+            f"<= {high:g} (1/s)"
         )
     return lo, hi
 
@@ -401,7 +418,8 @@ def theorem1(
     lin12 = rho["lambda_min_Q_beta"] - rho["rho11"] / sys.beta
     quad12 = 2.0 * rho["rho1"] / sys.beta**2
     best12 = (max(lin12, 0.0) ** 2 / (4.0 * quad12) if quad12 > 0 else math.inf) - rho["rho5"]
-    best13 = rho["lambda_min_Q_z"] ** 2 / (4.0 * rho["rho6"]) - rho["rho2"]
+    quad13 = 4.0 * rho["rho6"]
+    best13 = (rho["lambda_min_Q_z"] ** 2 / quad13 if quad13 > 0 else math.inf) - rho["rho2"]
     return Theorem1Result(
         beta=sys.beta,
         constants=rho,

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import itertools
 import math
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
@@ -30,8 +31,9 @@ from typing import Any
 import numpy as np
 
 from .batch import simulate_many
+from .budget import check_cost, check_run, run_cost
 from .config import _split_key, apply, to_toml
-from .errors import ConfigError
+from .errors import ConfigError, ParameterError
 from .metrics import METRIC_NAMES
 from .params import PRESETS, Config
 from .runs import normalize
@@ -40,6 +42,9 @@ TUNED = ("alpha", "beta", "T")
 #: Default search box: α in 1/s, β in 1/s, T in s.
 DEFAULT_BOUNDS = {"alpha": (0.0, 200.0), "beta": (5.0, 400.0), "T": (0.01, 1.0)}
 _LOG = {"alpha": False, "beta": True, "T": True}
+#: The config fields the search sets itself: the tuned gains. A user's α, β or T
+#: would have no effect (the search box is ``--alpha-range`` etc.).
+STUDY_SETS: frozenset[str] = frozenset(f"controller.{k}" for k in TUNED)
 _U, _SPEED, _RMS = (METRIC_NAMES.index(k) for k in ("u_max", "speed_error_final", "vib_rms"))
 
 
@@ -74,6 +79,57 @@ class TuneSpec:
     coarse: int = 5
     maxiter: int = 60
     starts: int = 3
+
+
+#: Pessimistic time of one pole computation (:func:`scanvib.analysis.max_real_part`), s.
+SECONDS_PER_POLE = 4e-3
+#: Memory of one design while the coarse grid is simulated: its configuration
+#: on each plant, its batch row and its :class:`Evaluation`, bytes.
+BYTES_PER_DESIGN = 3000.0
+#: Fewest COBYLA iterations of a refinement: the number of tuned gains + 2
+#: (SciPy raises a smaller ``maxiter`` to this, with a warning, so it could not
+#: take effect).
+MIN_MAXITER = len(TUNED) + 2
+
+
+def check_effort(base: Config, spec: TuneSpec) -> None:
+    """Refuse a search whose estimated time or memory is over the limits (before any run).
+
+    The search simulates ``coarse³`` grid designs, then up to ``maxiter``
+    designs in each of ``starts + 1`` refinements, each on every plant
+    scenario (:func:`scanvib.budget.run_cost` of the base run), plus a pole
+    computation per configuration when ``pole_rate`` is set.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``coarse`` or ``maxiter``, the estimate and the limit.
+    """
+    if 0 < spec.maxiter < MIN_MAXITER:
+        raise ParameterError(
+            f"maxiter = {spec.maxiter} is out of range; allowed: 0 (no refinement) or >= "
+            f"{MIN_MAXITER} (COBYLA needs the number of gains + 2 evaluations)"
+        )
+    plants = 1 + len(spec.scenarios)
+    check_run(base)  # one run alone, named by its field
+    _, run_seconds = run_cost(base)
+    per_design = plants * (run_seconds + (SECONDS_PER_POLE if spec.pole_rate is not None else 0))
+    grid = max(2, spec.coarse) ** 3
+    refined = (spec.starts + 1) * spec.maxiter
+    run_bytes, _ = run_cost(base)
+    check_cost(
+        f"coarse = {spec.coarse} ({grid} designs on {plants} plant(s))",
+        nbytes=grid * plants * BYTES_PER_DESIGN + run_bytes,
+        seconds=(grid + 1) * per_design,
+        allowed="a smaller coarse, shorter runs or fewer --perturb plants",
+    )
+    check_cost(
+        f"maxiter = {spec.maxiter} ({spec.starts + 1} refinements of up to {spec.maxiter} "
+        f"designs on {plants} plant(s), after the {grid} of the coarse grid)",
+        nbytes=(grid + refined) * plants * BYTES_PER_DESIGN + run_bytes,
+        seconds=(grid + 1 + refined) * per_design,
+        allowed="a smaller maxiter, a smaller coarse or shorter runs",
+    )
 
 
 @dataclass(frozen=True)
@@ -243,6 +299,7 @@ def tune(base: Config, spec: TuneSpec) -> TuneResult:
     from scipy.optimize import minimize
 
     ev = Evaluator(base, spec)
+    check_effort(base, spec)
     c = PRESETS["paper"].controller
     paper = ev.evaluate([(c.alpha, c.beta, c.T)])[0]
     axis = np.linspace(0.0, 1.0, max(2, spec.coarse))
@@ -269,12 +326,17 @@ def tune(base: Config, spec: TuneSpec) -> TuneResult:
     messages = []
     for design in dict.fromkeys(starts) if spec.maxiter > 0 else ():
         x0 = [_unit(spec.bounds[k], v, _LOG[k]) for k, v in zip(TUNED, design, strict=True)]
-        opt = minimize(
-            objective, np.array(x0), method="COBYLA",
-            constraints=[{"type": "ineq", "fun": margins}], bounds=[(0.0, 1.0)] * 3,
-            options={"maxiter": spec.maxiter, "rhobeg": 0.5 / max(2, spec.coarse - 1)},
-        )  # fmt: skip
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            opt = minimize(
+                objective, np.array(x0), method="COBYLA",
+                constraints=[{"type": "ineq", "fun": margins}], bounds=[(0.0, 1.0)] * 3,
+                options={"maxiter": spec.maxiter, "rhobeg": 0.5 / max(2, spec.coarse - 1)},
+            )  # fmt: skip
         messages.append(str(opt.message))
+        # SciPy's own notes (none are expected with maxiter >= MIN_MAXITER) go into
+        # the report's optimizer message, not to the terminal.
+        messages += [f"COBYLA note: {w.message}" for w in caught]
     message = "; ".join(dict.fromkeys(messages)) or "no refinement"
     best = ev.best()
     values = dict(zip(TUNED, best.design, strict=True))
@@ -347,8 +409,13 @@ def run_tune(
     for name, limit in (("u-max", u_max), ("speed-error", speed_error), ("pole-rate", pole_rate)):
         if limit is not None and not (math.isfinite(limit) and limit > 0):
             raise ConfigError(f"--{name} {limit!r} is out of range; allowed: a number > 0")
-    if coarse < 2 or maxiter < 0:
-        raise ConfigError("--coarse must be >= 2 and --maxiter >= 0")
+    if coarse < 2:
+        raise ConfigError(f"coarse = {coarse} is out of range; allowed: >= 2 grid points a gain")
+    if not (maxiter == 0 or maxiter >= MIN_MAXITER):
+        raise ConfigError(
+            f"maxiter = {maxiter} is out of range; allowed: 0 (no refinement) or >= "
+            f"{MIN_MAXITER} (COBYLA needs the number of gains + 2 evaluations)"
+        )
     bounds = dict(DEFAULT_BOUNDS)
     for key, text in (ranges or {}).items():
         if text:
@@ -356,6 +423,7 @@ def run_tune(
     scenarios = tuple(parse_perturbation(p, base) for p in perturb)
     spec = TuneSpec(u_max, speed_error, pole_rate, scenarios, bounds, coarse, maxiter)
     Evaluator(base, spec)  # checks the base and the ranges before the long part
+    check_effort(base, spec)
     check_file_target(out)
     if report:
         check_file_target(report)

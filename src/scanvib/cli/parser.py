@@ -1,0 +1,163 @@
+"""The argument parser of the ``scanvib`` command (the CLI reference is generated from it)."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+from typing import Any
+
+from .. import __version__
+from . import rig, runs, studies
+from .common import Parser, add_parameter_flags
+
+__all__ = ["build_parser"]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``scanvib`` command."""
+    parser = Parser(
+        prog="scanvib",
+        description="Oscillation suppression for contact-scanning probes (Wang, Shu & Wang 2024).",
+    )
+    parser.add_argument("--version", action="version", version=f"scanvib {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
+
+    def command(name: str, handler: Callable[[argparse.Namespace], int], doc: str) -> Any:
+        p = sub.add_parser(name, help=doc, description=doc)
+        add_parameter_flags(p)
+        p.set_defaults(handler=handler)
+        return p
+
+    command("config", runs.cmd_config, "print the full configuration as TOML")
+    p = command("simulate", runs.cmd_simulate, "simulate one run and print its metrics as JSON")
+    p.add_argument("--out", metavar="FILE.csv", help="write the samples (and FILE.json sidecar)")
+    p.add_argument("--log", metavar="FILE.csv", help="write the sensor log of a sampled run")
+    p.add_argument(
+        "--input", metavar="FILE.csv", help="with --controller open-loop: play this t,u input"
+    )
+    p = command("paper", runs.cmd_paper, "reproduce Section 4: figures, metrics.csv, report.md")
+    p.add_argument("--out", metavar="DIR", required=True, help="output folder")
+    p = command("analyze", runs.cmd_analyze, "linear stability analysis: poles, margins, Theorem 1")
+    p.add_argument(
+        "--json", metavar="FILE", help="write the analysis JSON (default: DIR/analysis.json)"
+    )
+    p.add_argument("--out", metavar="DIR", help="also write maps, Bode plots and analysis.md")
+    for name, unit in (("alpha", "1/s"), ("T", "s"), ("beta", "1/s")):
+        p.add_argument(
+            f"--{name}-grid",
+            metavar="START:STOP:COUNT[:log]",
+            help=f"{name} axis of the stability maps [{unit}]",
+        )
+    p.add_argument("--beta-range", metavar="START:STOP", help="Theorem 1 search range for β [1/s]")
+    p.add_argument("--q-beta", metavar="Q", help="Q_β: q (q·I) or 2 diagonal entries")
+    p.add_argument("--q-z", metavar="Q", help="Q_z: q (q·I) or 4 diagonal entries")
+    p = command(
+        "sweep", runs.cmd_sweep, "simulate a grid or sample table; one CSV/Parquet row per run"
+    )
+    p.add_argument(
+        "--grid",
+        action="append",
+        default=[],
+        metavar="KEY=START:STOP:COUNT|KEY=V1,V2,...",
+        help="an axis over a --set key (repeatable; Cartesian product, last fastest)",
+    )
+    p.add_argument("--samples", metavar="FILE.csv", help="runs as table rows (header = keys)")
+    p.add_argument("--out", required=True, metavar="FILE.csv|FILE.parquet", help="result table")
+    p.add_argument("--chunk-size", type=int, default=1000, metavar="N", help="runs per chunk")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="run on this dask.distributed scheduler")
+    p.add_argument("--workers", type=int, metavar="N", help="run on a local Dask cluster")
+    p.add_argument(
+        "--connect-timeout", type=float, default=10.0, metavar="S", help="Dask connect timeout"
+    )
+    p = command(
+        "tune", runs.cmd_tune, "search alpha, beta, T for least vibration under constraints"
+    )
+    p.add_argument("--out", required=True, metavar="FILE.toml", help="the chosen design")
+    p.add_argument("--u-max", type=float, metavar="U", help="limit on max |u| [input units]")
+    p.add_argument("--speed-error", type=float, metavar="V", help="limit on |final speed error|")
+    p.add_argument("--pole-rate", type=float, metavar="R", help="dominant pole Re <= -R [1/s]")
+    p.add_argument(
+        "--perturb",
+        action="append",
+        default=[],
+        metavar="plant.KEY=VALUE|*FACTOR,...",
+        help="a perturbed plant for the worst case (repeatable)",
+    )
+    for name in ("alpha", "beta", "T"):
+        lo, hi = {"alpha": (0, 200), "beta": (5, 400), "T": (0.01, 1)}[name]
+        p.add_argument(f"--{name}-range", metavar="LO:HI", help=f"search range (default {lo}:{hi})")
+    p.add_argument("--coarse", type=int, default=5, metavar="N", help="grid points per gain")
+    p.add_argument("--maxiter", type=int, default=60, metavar="N", help="COBYLA iterations")
+    p.add_argument("--report", metavar="FILE.json", help="also write the search report")
+    p = command(
+        "experiment",
+        studies.cmd_experiment,
+        "Section 5 in simulation (default preset: mems)",
+    )
+    p.set_defaults(preset="mems")
+    p.add_argument("--out", metavar="DIR", required=True, help="output folder")
+    p.add_argument("--seeds", type=int, default=10, metavar="K", help="plates of the seed spread")
+    p = command(
+        "robustness",
+        studies.cmd_robustness,
+        "Monte Carlo over plant mismatch (preset: mems)",
+    )
+    p.set_defaults(preset="mems")
+    p.add_argument("--out", metavar="DIR", required=True, help="output folder")
+    p.add_argument("--runs", type=int, default=300, metavar="N", help="number of runs")
+    p.add_argument("--spread", type=float, default=0.3, metavar="S", help="± relative spread")
+    p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the draws")
+    p.add_argument("--workers", type=int, metavar="N", help="processes (default: all cores)")
+    p = command(
+        "compare",
+        studies.cmd_compare,
+        "every method on every scenario: table, plots, advice",
+    )
+    p.add_argument("--out", metavar="DIR", required=True, help="output folder")
+    p.add_argument(
+        "--scenario", dest="scenarios", action="append", metavar="NAME",
+        help="run only this scenario (repeatable; default: all)",
+    )  # fmt: skip
+    p.add_argument(
+        "--method", dest="methods", action="append", metavar="NAME",
+        help="run only this method (repeatable; default: all)",
+    )  # fmt: skip
+    p = command("export-c", studies.cmd_export_c, "the sampled controller as C99 with test vectors")
+    p.set_defaults(preset="mems")
+    p.add_argument("--sample-rate", metavar="HZ", help="controller rate (default: the config's)")
+    p.add_argument("--out", metavar="DIR", required=True, help="output folder")
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--float64", dest="precision", action="store_const", const="float64",
+                   help="double precision (default)")  # fmt: skip
+    g.add_argument("--float32", dest="precision", action="store_const", const="float32",
+                   help="single precision (e.g. a Cortex-M4F)")  # fmt: skip
+    p.set_defaults(precision="float64")
+    p = command(
+        "testplan",
+        rig.cmd_testplan,
+        "write an excitation input t,u to identify a rig (--duration: its length, default 30 s)",
+    )
+    p.add_argument("--out", required=True, metavar="FILE.csv", help="the plan (and FILE.json)")
+    p.add_argument("--u-max", type=float, required=True, metavar="U", help="largest |u|")
+    p.add_argument("--speed-max", type=float, required=True, metavar="V", help="largest speed")
+    p.add_argument("--rate", type=float, metavar="HZ", help="sample rate (default: controller's)")
+    p.add_argument("--band", metavar="F1:F2", help="chirp band [Hz] (default 1:40)")
+    p.add_argument(
+        "--acc-max", type=float, default=1.0, metavar="A", help="chirp/PRBS drive acc. [m/s²]"
+    )
+    p = command("identify", rig.cmd_identify, "fit the plant to rig logs; write a params TOML")
+    p.add_argument("logs", nargs="+", metavar="LOG.csv", help="rig logs (scanvib.logs format)")
+    p.add_argument("--out", required=True, metavar="FILE.toml", help="config with the plant")
+    p.add_argument("--report", metavar="DIR", help="also write report.md, figures, JSON")
+    p.add_argument("--columns", action="append", default=[], metavar="NAME=CSVNAME",
+                   help="map a column, e.g. head_acc=accel_x (repeatable)")  # fmt: skip
+    p = command("replay", rig.cmd_replay, "run the sampled controller on a log, open loop")
+    p.add_argument("log", metavar="LOG.csv", help="rig log (scanvib.logs format)")
+    p.add_argument("--out", required=True, metavar="FILE.csv", help="u, w, error signals")
+    p.add_argument(
+        "--offsets", metavar="DRIVE,HEAD",
+        help="accelerometer offsets to remove [m/s²] (default: the log's leading standstill)",
+    )  # fmt: skip
+    p.add_argument("--columns", action="append", default=[], metavar="NAME=CSVNAME",
+                   help="map a log column to a header (repeatable)")  # fmt: skip
+    return parser

@@ -1,0 +1,106 @@
+"""Commands for a real rig: testplan, identify, replay."""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from ..effect import check_settings
+from ..errors import ParameterError
+from .common import assembled_from_args, config_from_args, json_line, outputs_for, warn
+
+__all__ = ["cmd_identify", "cmd_replay", "cmd_testplan", "parse_offsets"]
+
+
+def cmd_testplan(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from ..files import provenance, sidecar_path, write_csv, write_json
+    from ..testplan import make_plan, parse_band
+
+    built = assembled_from_args(args)
+    check_settings(built.config, built.explicit)
+    config = built.config
+    # The plan is 30 s long unless the user asked for a length (flag, --set or file).
+    duration = config.simulation.duration if "simulation.duration" in built.explicit else 30.0
+    band = parse_band(args.band) if args.band is not None else (1.0, 40.0)
+    outputs_for(args, config).file("--out", args.out, sidecar=True)
+    plan = make_plan(config, u_max=args.u_max, speed_max=args.speed_max, duration=duration,
+                     rate=args.rate, band=band, acc_max=args.acc_max)  # fmt: skip
+    write_csv(args.out, ("t", "u"), np.column_stack([plan.t, plan.u]))
+    info = plan.summary()
+    ran = config.with_values(
+        "simulation", duration=duration, window_start=min(config.simulation.window_start,
+                                                          0.5 * duration)
+    )  # fmt: skip
+    write_json(sidecar_path(args.out), provenance(ran, plan=info, data=args.out))
+    for part in info["parts"]:
+        print(f"{part['start_s']:8.3f} .. {part['end_s']:8.3f} s  {part['name']}")
+    lo, hi = info["predicted_travel_m"]
+    print(f"wrote {args.out}: {info['samples']} samples at {plan.limits['rate_hz']:g} Hz; "
+          f"predicted peak speed {info['predicted_peak_speed_m_s']:.4g} m/s, travel "
+          f"{lo * 1e3:.1f} .. {hi * 1e3:.1f} mm, peak |u| {info['peak_input']:.4g}")  # fmt: skip
+    return 0
+
+
+def cmd_identify(args: argparse.Namespace) -> int:
+    from ..files import prepare_dir, write_text
+    from ..identify import identify
+    from ..identify_report import params_toml, write_report
+    from ..logs import parse_columns, read_log
+
+    config = config_from_args(args)
+    columns = parse_columns(args.columns)
+    outputs = outputs_for(args, config, *(("a log", path) for path in args.logs))
+    outputs.file("--out", args.out)
+    if args.report is not None:
+        outputs.folder("--report", args.report)
+    logs = [read_log(path, columns, warn=warn) for path in args.logs]
+    start = time.perf_counter()
+    result = identify(logs, config)
+    toml_text = params_toml(result)
+    if args.report is not None:
+        prepare_dir(args.report)
+    write_text(args.out, toml_text)
+    written = write_report(result, args.report) if args.report is not None else []
+    for name, est in result.estimates.items():
+        print(f"{name:<6} = {est.value:.6g} ± {est.half_width:.2g} (95 %)")
+    for note in result.notes:
+        print(f"note: {note}")
+    fit = result.fit
+    print(f"fit: residual RMS {fit.rms:.4g} m/s² (noise {fit.sigma_rel:.4g}), R² {fit.r2:.4f}")
+    print(f"wrote {args.out}" + (f" and {len(written)} files to {args.report}" if written else "")
+          + f" in {time.perf_counter() - start:.1f} s")  # fmt: skip
+    return 0
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from ..files import provenance, sidecar_path, write_csv, write_json
+    from ..logs import parse_columns, read_log
+    from ..replay import REPLAY_COLUMNS, replay
+
+    config = config_from_args(args)
+    columns = parse_columns(args.columns)
+    outputs_for(args, config, ("the log", args.log)).file("--out", args.out, sidecar=True)
+    offsets = parse_offsets(args.offsets) if args.offsets is not None else None
+    log = read_log(args.log, columns, warn=warn)
+    table, summary = replay(config, log, warn=warn, offsets=offsets)
+    write_csv(args.out, REPLAY_COLUMNS, table)
+    write_json(sidecar_path(args.out), provenance(config, replay=summary, log=args.log,
+                                                  data=args.out))  # fmt: skip
+    print(json_line(summary))
+    return 0
+
+
+def parse_offsets(text: str) -> tuple[float, float]:
+    """``"0.49,-0.49"`` → the accelerometer offsets (drive, head) in m/s²."""
+    parts = text.split(",")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        drive, head = (float(p) for p in parts)
+    except ValueError:
+        raise ParameterError(
+            f"replay --offsets {text!r} is invalid; allowed: DRIVE,HEAD, two numbers in m/s²"
+        ) from None
+    return drive, head

@@ -1,0 +1,123 @@
+"""Study commands: experiment, robustness, compare, export-c."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+from .common import config_from_args, outputs_for
+
+__all__ = ["cmd_compare", "cmd_experiment", "cmd_export_c", "cmd_robustness"]
+
+
+def cmd_experiment(args: argparse.Namespace) -> int:
+    from ..experiment import (
+        EXPERIMENT_DEFAULTS,
+        PAIRS,
+        STUDY_SETS,
+        check_options,
+        run_experiment,
+        write_experiment,
+    )
+    from ..files import prepare_dir
+
+    config = config_from_args(
+        args, EXPERIMENT_DEFAULTS, STUDY_SETS, "the experiment sets it for each of its runs"
+    )
+    check_options(config, args.seeds)
+    outputs_for(args, config).folder("--out", args.out)
+    prepare_dir(args.out)
+    start = time.perf_counter()
+    exp = run_experiment(config, args.seeds, lambda name: print(f"run {name}", file=sys.stderr))
+    written = write_experiment(exp, args.out)
+    for label, ctrl, pas in PAIRS:
+        m_c, m_p = exp.metrics[ctrl], exp.metrics[pas]
+        print(f"{label}: vib_rms {m_c['vib_rms']:.4g} m/s² controlled, {m_p['vib_rms']:.4g} "
+              f"passive, reduction {m_c['reduction_db']:+.2f} dB")  # fmt: skip
+    print(f"wrote {len(written)} files to {args.out} in {time.perf_counter() - start:.2f} s")
+    return 0
+
+
+def cmd_robustness(args: argparse.Namespace) -> int:
+    from ..files import prepare_dir
+    from ..robustness import (
+        ROBUSTNESS_DEFAULTS,
+        STUDY_SETS,
+        check_options,
+        run_robustness,
+        summary,
+        write_robustness,
+    )
+
+    config = config_from_args(
+        args, ROBUSTNESS_DEFAULTS, STUDY_SETS, "the robustness study draws it for each run"
+    )
+    check_options(args.runs, args.spread, args.seed, args.workers, config)
+    outputs_for(args, config).folder("--out", args.out)
+    prepare_dir(args.out)
+    start = time.perf_counter()
+    study = run_robustness(
+        config, args.runs, args.spread, args.seed, args.workers,
+        progress=lambda text: print(text, file=sys.stderr),
+    )  # fmt: skip
+    written = write_robustness(study, args.out)
+    info = summary(study)
+    pct = info["percentiles"]
+    print(f"stable: {info['stable']}/{info['runs']} ({100 * info['fraction_stable']:.1f}%)")
+    for name in ("vib_rms", "speed_error_final"):
+        if pct[name]["p50"] is not None:  # None: no run finished
+            print(f"{name}: p5 {pct[name]['p5']:.4g}, median {pct[name]['p50']:.4g}, "
+                  f"p95 {pct[name]['p95']:.4g}")  # fmt: skip
+    print(f"wrote {len(written)} files to {args.out} in {time.perf_counter() - start:.2f} s")
+    return 0
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from ..compare import STUDY_SETS, run_compare, select, study_configs
+    from ..compare_report import recommended, write_compare
+    from ..files import prepare_dir
+
+    config = config_from_args(
+        args,
+        fixed=STUDY_SETS,
+        fixed_why="the comparison sets it for each method and scenario",
+        runs=study_configs,
+    )
+    select(config, args.scenarios, args.methods)  # validate before touching the file system
+    outputs_for(args, config).folder("--out", args.out)
+    prepare_dir(args.out)
+    start = time.perf_counter()
+    cmp = run_compare(
+        config, only=args.scenarios, methods=args.methods,
+        progress=lambda name: print(f"run {name}", file=sys.stderr),
+    )  # fmt: skip
+    written = write_compare(cmp, args.out)
+    for s in cmp.scenarios:
+        pick = recommended(cmp.outcomes[s.name])
+        m = cmp.outcomes[s.name][pick].metrics if pick else {}
+        print(f"{s.name}: recommended {pick or 'none'}"
+              + (f" (vib_rms {m['vib_rms']:.4g} m/s², finished at {m['finish_time']:.4g} s)"
+                 if pick else ""))  # fmt: skip
+    print(f"wrote {len(written)} files to {args.out} in {time.perf_counter() - start:.2f} s")
+    return 0
+
+
+def cmd_export_c(args: argparse.Namespace) -> int:
+    from ..export_c import export_c
+
+    config = config_from_args(args)
+    outputs_for(args, config).folder("--out", args.out)
+    written, vectors = export_c(
+        config, args.sample_rate, args.out, args.precision,
+        warn=lambda text: print(f"scanvib: warning: {text}", file=sys.stderr),
+    )  # fmt: skip
+    for note in vectors.notes:
+        print(f"note: {note}")
+    n = vectors.summary
+    print(f"wrote {len(written)} files to {args.out} ({args.precision}, "
+          f"{vectors.config.controller.sample_rate:g} Hz): {n['samples']} vectors, "
+          f"{n['saturated']} saturated, {n['fault_flagged']} fault-flagged")  # fmt: skip
+    print(f"check: cd {args.out} && cc -std=c99 -O2 -o test_vectors test_vectors.c "
+          "scanvib_ctrl.c -lm && ./test_vectors vectors.csv")  # fmt: skip
+    return 0

@@ -1,0 +1,299 @@
+"""Which settings take effect: one table of rules, used to refuse ignored settings.
+
+Many fields matter only under a switch: the sensor model only when
+``sensors.enabled``, α, β and T only for ``controller.kind = 'paper'``, the
+sine amplitude only for ``surface.profile = 'sine'``, and so on. A user who
+sets such a field while its switch is off would otherwise get a run that
+silently ignores it. :data:`RULES` lists every such dependency once;
+:func:`inert_keys` evaluates them on a configuration and
+:func:`check_settings` refuses any key the user set (explicitly, or to a
+value other than the base's) that cannot take effect, naming the switch
+that would make it count.
+
+The same table decides what :func:`effective_dict` (and so ``scanvib config``
+and every provenance record) shows: the keys that take effect, so a saved
+configuration never carries a value that was not used.
+
+Examples
+--------
+>>> from scanvib.params import Config
+>>> from scanvib.effect import inert_keys
+>>> "controller.passive_input" in inert_keys(Config())
+True
+>>> "controller.beta" in inert_keys(Config().with_values("controller", kind="passive"))
+True
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Collection, Iterable
+from dataclasses import dataclass
+from typing import Any
+
+from .errors import ParameterError
+from .params import SECTIONS, Config
+from .validation import MATCHED
+
+__all__ = ["RULES", "Rule", "check_settings", "effective_dict", "inert_keys"]
+
+
+@dataclass(frozen=True)
+class Rule:
+    """Fields that take effect only while ``applies(config)`` holds.
+
+    Attributes
+    ----------
+    keys : tuple of str
+        The dependent fields, as ``section.key``.
+    applies : callable
+        ``applies(config) -> bool``.
+    switch : str
+        What the user must set for the fields to count (for the message).
+    """
+
+    keys: tuple[str, ...]
+    applies: Callable[[Config], bool]
+    switch: str
+
+
+def _keys(section: str, *names: str) -> tuple[str, ...]:
+    return tuple(f"{section}.{n}" for n in names)
+
+
+def _sampled(c: Config) -> bool:
+    return c.controller.sample_rate > 0
+
+
+def _monitored(c: Config) -> bool:
+    """The sampled controller reads sensors (a passive design reads none)."""
+    return _sampled(c) and c.controller.kind != "passive"
+
+
+def _stuck_can_work(c: Config) -> bool:
+    """The stuck-reading check can tell a stuck sensor from a normal one (noisy readings)."""
+    from .sensors import stuck_threshold
+
+    stuck = max(1, c.controller.stuck_samples)
+    return stuck_threshold(c.sensors, c.controller.sample_rate, stuck) > 0
+
+
+def _friction(*laws: str) -> Callable[[Config], bool]:
+    return lambda c: not c.plant.linear and c.plant.friction in laws
+
+
+def _profile(*kinds: str) -> Callable[[Config], bool]:
+    return lambda c: c.surface.profile in kinds
+
+
+_SENSOR_KEYS = tuple(
+    f"sensors.{name}"
+    for name in SECTIONS["sensors"].__dataclass_fields__  # type: ignore[attr-defined]
+    if name not in ("enabled", "seed", "calibration_time")
+)
+
+#: Every dependency of a field on a switch.
+RULES: tuple[Rule, ...] = (
+    Rule(_SENSOR_KEYS, lambda c: c.sensors.enabled, "sensors.enabled = true"),
+    Rule(
+        ("sensors.seed",),
+        lambda c: (
+            c.sensors.enabled and (c.sensors.drive_acc_noise > 0 or c.sensors.head_acc_noise > 0)
+        ),
+        "sensors.enabled = true with a noise density > 0",
+    ),
+    Rule(
+        ("sensors.calibration_time",),
+        lambda c: c.sensors.enabled and c.sensors.calibrate_bias,
+        "sensors.enabled = true and sensors.calibrate_bias = true",
+    ),
+    Rule(
+        _keys("controller", "alpha", "beta", "T", "feedforward"),
+        lambda c: c.controller.kind == "paper",
+        "controller.kind = 'paper'",
+    ),
+    Rule(
+        ("controller.passive_input",),
+        lambda c: c.controller.kind == "passive",
+        "controller.kind = 'passive'",
+    ),
+    Rule(
+        _keys("controller", "delay", "spike_threshold", "recover_samples", "offset_tracking"),
+        _monitored,
+        "controller.sample_rate > 0 with controller.kind = 'paper'",
+    ),
+    Rule(
+        ("controller.stuck_samples",),
+        lambda c: _monitored(c) and _stuck_can_work(c),
+        "controller.sample_rate > 0, sensors.enabled = true and accelerometer noise well above "
+        "the lsb (exact repeats of quiet readings are normal, not a stuck sensor)",
+    ),
+    Rule(("simulation.solver",), lambda c: not _sampled(c), "controller.sample_rate = 0"),
+    Rule(
+        ("simulation.reference_rtol",),
+        lambda c: not _sampled(c) and c.simulation.solver == "reference",
+        "simulation.solver = 'reference'",
+    ),
+    Rule(
+        ("actuator.anti_windup",),
+        lambda c: math.isfinite(c.actuator.u_max) or math.isfinite(c.actuator.rate_max),
+        "a finite actuator.u_max or actuator.rate_max",
+    ),
+    Rule(("plant.friction",), lambda c: not c.plant.linear, "plant.linear = false"),
+    Rule(("plant.d",), _friction("deadzone"), "plant.linear = false, plant.friction = 'deadzone'"),
+    Rule(
+        _keys("plant", "friction_static", "friction_coulomb", "stick_velocity"),
+        _friction("coulomb", "viscous_coulomb"),
+        "plant.linear = false, plant.friction = 'coulomb' or 'viscous_coulomb'",
+    ),
+    Rule(
+        ("plant.friction_viscous",),
+        _friction("viscous_coulomb"),
+        "plant.linear = false, plant.friction = 'viscous_coulomb'",
+    ),
+    Rule(
+        _keys("surface", "normal_load", "length"),
+        lambda c: c.surface.profile != "none",
+        "surface.profile other than 'none'",
+    ),
+    Rule(_keys("surface", "amplitude", "wavelength"), _profile("sine"), "surface.profile = 'sine'"),
+    Rule(
+        _keys("surface", "rms", "correlation_length", "seed"),
+        _profile("random"),
+        "surface.profile = 'random'",
+    ),
+    Rule(
+        _keys("surface", "bump_height", "bump_width", "bump_spacing", "step_height"),
+        _profile("bumps"),
+        "surface.profile = 'bumps'",
+    ),
+    Rule(("surface.file",), _profile("file"), "surface.profile = 'file'"),
+    Rule(
+        _keys("scan", "lines", "line_length", "dwell", "return_speed"),
+        lambda c: c.scan.pattern == "raster",
+        "scan.pattern = 'raster'",
+    ),
+    Rule(
+        _keys("faults", "signal", "start"),
+        lambda c: c.faults.kind != "none",
+        "faults.kind other than 'none'",
+    ),
+    Rule(
+        ("faults.duration",),
+        lambda c: c.faults.kind not in ("none", "spike"),
+        "faults.kind = 'dropout', 'nan' or 'stuck' (a spike lasts one sample)",
+    ),
+    Rule(("faults.magnitude",), lambda c: c.faults.kind == "spike", "faults.kind = 'spike'"),
+)
+
+
+def inert_keys(config: Config) -> dict[str, str]:
+    """The fields that take no effect in ``config``: ``section.key`` → the switch they need."""
+    out: dict[str, str] = {}
+    for rule in RULES:
+        if not rule.applies(config):
+            for key in rule.keys:
+                out.setdefault(key, rule.switch)
+    return out
+
+
+def _value(config: Config, key: str) -> Any:
+    section, name = key.split(".")
+    return getattr(getattr(config, section), name)
+
+
+def _shown(value: Any) -> str:
+    """A value as the user would write it in TOML."""
+    if value is None:
+        value = MATCHED
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return f"{value:g}"
+    return repr(value)
+
+
+def check_settings(
+    config: Config,
+    explicit: Iterable[str],
+    *,
+    fixed: Collection[str] = (),
+    fixed_why: str = "",
+    runs: Iterable[Config] = (),
+) -> None:
+    """Refuse a setting the user made that cannot take effect.
+
+    Parameters
+    ----------
+    config : Config
+        The assembled configuration.
+    explicit : iterable of str
+        The ``section.key`` the user set (flags, overrides, and file keys whose
+        value differs from the base's).
+    fixed : collection of str
+        Keys that the command sets itself (e.g. the paper study's βs); a user
+        setting of one of them is refused too.
+    fixed_why : str
+        Why those keys are fixed, for the message.
+    runs : iterable of Config
+        The configurations a study or sweep actually runs on ``config``; a key
+        counts if it takes effect in any of them (``scan.lines`` counts for a
+        comparison whose raster scenario uses it). Empty: ``config`` is the run.
+
+    Raises
+    ------
+    ParameterError
+        Naming the key, its value and the switch that would make it count.
+    """
+    inert = inert_keys(config)
+    for run in runs:
+        inert = {k: v for k, v in inert.items() if k in inert_keys(run)}
+    for key in sorted(set(explicit)):
+        if key in fixed:
+            raise ParameterError(
+                f"{key} = {_shown(_value(config, key))} has no effect here: {fixed_why}; "
+                f"allowed: leave {key} unset"
+            )
+        if key in inert:
+            state = _state(config, key)
+            raise ParameterError(
+                f"{key} = {_shown(_value(config, key))} has no effect{state}; allowed: set "
+                f"{inert[key]} to make it count, or leave {key} unset"
+            )
+
+
+def _state(config: Config, key: str) -> str:
+    """A short description of the switch that is off, e.g. ' while sensors.enabled = false'."""
+    section = key.split(".")[0]
+    switch = {
+        "sensors": "sensors.enabled",
+        "surface": "surface.profile",
+        "scan": "scan.pattern",
+        "faults": "faults.kind",
+    }.get(section)
+    if key in ("controller.alpha", "controller.beta", "controller.T", "controller.feedforward",
+               "controller.passive_input"):  # fmt: skip
+        switch = "controller.kind"
+    elif key.startswith("controller."):
+        switch = "controller.sample_rate" if not _sampled(config) else "controller.kind"
+        if key == "controller.stuck_samples" and _monitored(config):
+            switch = "sensors.enabled"
+    elif key.startswith("plant."):
+        switch = "plant.linear" if config.plant.linear else "plant.friction"
+    elif key.startswith("simulation."):
+        switch = "controller.sample_rate" if _sampled(config) else "simulation.solver"
+    elif key == "actuator.anti_windup":
+        switch = "actuator.u_max"
+    if switch is None:
+        return ""
+    return f" while {switch} = {_shown(_value(config, switch))}"
+
+
+def effective_dict(config: Config) -> dict[str, dict[str, Any]]:
+    """``config.to_dict()`` without the fields that take no effect (see :data:`RULES`)."""
+    inert = inert_keys(config)
+    full = config.to_dict()
+    return {
+        section: {k: v for k, v in entries.items() if f"{section}.{k}" not in inert}
+        for section, entries in full.items()
+    }
