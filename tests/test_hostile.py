@@ -936,8 +936,16 @@ def test_one_sample_rate_rule_for_simulate_and_export_c(cli: Cli, rate: str, com
     argv = {
         "simulate": ("simulate", *SHORT, "--set", f"controller.sample_rate={rate}"),
         "export-c": ("export-c", "--sample-rate", rate, "--out", "ctrl"),
-        "sweep": ("sweep", *SHORT, "--set", f"controller.sample_rate={rate}",
-                  "--grid", "reference.speed=0.04,0.05", "--out", "s.csv"),  # fmt: skip
+        "sweep": (
+            "sweep",
+            *SHORT,
+            "--set",
+            f"controller.sample_rate={rate}",
+            "--grid",
+            "reference.speed=0.04,0.05",
+            "--out",
+            "s.csv",
+        ),
     }[command]
     refused(cli, *argv, fields=("sample_rate",), within=REFUSE_WITHIN)
 

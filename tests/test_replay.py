@@ -179,7 +179,7 @@ def test_a_log_quieter_than_its_sensors_turns_the_stuck_check_off() -> None:
 
     ctrl = replay_design(PRESETS["mems"], 1000.0)
     flags = []
-    for k in range(n):
+    for _ in range(n):
         ctrl.step(0.0, 0.3, -0.2, 0.05)
         flags.append(ctrl.fault)
     assert any(flags)

@@ -58,9 +58,6 @@ def split_key(key: str) -> tuple[str, str]:
     return section, name
 
 
-_split_key = split_key  # the name other modules used before it became public
-
-
 def _check_key(section: str, name: str) -> None:
     if section not in SECTIONS:
         allowed = ", ".join(SECTIONS)

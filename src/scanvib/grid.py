@@ -32,7 +32,7 @@ import numpy as np
 
 from . import __version__
 from .budget import check_cost, check_run, format_bytes, memory_limit, run_cost
-from .config import _split_key, parse_value
+from .config import parse_value, split_key
 from .errors import ConfigError
 from .params import MATCHED, Config
 from .runs import RunTable, normalize
@@ -100,7 +100,7 @@ def parse_axis(item: str) -> Axis:
     key, spec = key.strip(), spec.strip()
     if not sep or not key or not spec:
         raise ConfigError(f"--grid {item!r} is invalid; allowed: {GRID_SYNTAX}")
-    _split_key(key)
+    split_key(key)
     if ":" in spec:
         parts = spec.split(":")
         if len(parts) != 3:
@@ -207,7 +207,7 @@ def read_samples(path: str | Path) -> dict[str, list[Any]]:
     if len(set(keys)) != len(keys):
         raise ConfigError(f"samples file {str(path)!r} repeats a key in its header")
     for key in keys:
-        _split_key(key)
+        split_key(key)
     columns: dict[str, list[Any]] = {k: [] for k in keys}
     cache: dict[tuple[str, str], Any] = {}
     for line, row in enumerate(rows[1:], start=2):

@@ -15,7 +15,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from .config import _split_key
+from .config import split_key
 from .errors import ParameterError
 from .params import Config, coerce_value, section_fields
 
@@ -38,7 +38,7 @@ def normalize(key: str, value: Any) -> Any:
     ConfigError, ParameterError
         For an unknown key or a value its field does not accept.
     """
-    section, name = _split_key(key)
+    section, name = split_key(key)
     return coerce_value(section, name, _field_meta(section, name), value)
 
 
@@ -75,7 +75,7 @@ class RunTable:
     _split: dict[str, tuple[str, str]] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        split = {key: _split_key(key) for key in self.columns}
+        split = {key: split_key(key) for key in self.columns}
         lengths = {len(v) for v in self.columns.values()}
         if len(lengths) > 1:
             raise ParameterError(f"run table columns differ in length: {sorted(lengths)}")

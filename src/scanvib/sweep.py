@@ -55,7 +55,7 @@ import numpy as np
 
 from .batch import simulate_many
 from .budget import check_cost, format_bytes
-from .config import _split_key
+from .config import split_key
 from .effect import check_settings
 from .errors import ConfigError, OutputError, ParameterError
 from .files import atomic_open, check_file_target, sidecar_path, write_json
@@ -92,7 +92,7 @@ def compute_chunk(base: Any, columns: dict[str, list[Any]], parallel: bool = Tru
     result = simulate_many(configs, parallel=parallel)
     out: dict[str, Any] = {}
     for key in table.keys:
-        section, name = _split_key(key)
+        section, name = split_key(key)
         out[key] = [getattr(getattr(c, section), name) for c in configs]
     for j, name in enumerate(METRIC_NAMES):
         out[name] = result.metrics[:, j].copy()

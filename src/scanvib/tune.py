@@ -32,7 +32,7 @@ import numpy as np
 
 from .batch import simulate_many
 from .budget import check_cost, check_run, run_cost
-from .config import _split_key, apply, to_toml
+from .config import apply, split_key, to_toml
 from .errors import ConfigError, ParameterError
 from .metrics import METRIC_NAMES
 from .params import PRESETS, Config
@@ -171,7 +171,7 @@ def parse_perturbation(text: str, base: Config) -> dict[str, dict[str, Any]]:
             raise ConfigError(
                 f"--perturb {text!r} is invalid; allowed: plant.KEY=VALUE|*FACTOR,..."
             )
-        section, name = _split_key(key.strip())
+        section, name = split_key(key.strip())
         if section != "plant":
             raise ConfigError(f"--perturb key {key.strip()} is not a plant key")
         value = value.strip()
