@@ -26,10 +26,9 @@ from scanvib.errors import ParameterError, SimulationError
 from scanvib.export_c import export_c
 from scanvib.hybrid import run_design, simulate_sampled
 from scanvib.linear import closed_loop_model
+from scanvib.loop import pack
 from scanvib.params import PRESETS, Config
-from scanvib.sampled import check_sample_rate, design_from_config
-from scanvib.scan import speed_command
-from scanvib.simulate import (
+from scanvib.preflight import (
     DIVERGED,
     OK,
     RUNAWAY,
@@ -40,12 +39,14 @@ from scanvib.simulate import (
     RunFailedError,
     RunRefusedError,
     loop_poles,
-    pack,
     preflight,
     rk4_gain,
     screen_run,
-    simulate,
 )
+from scanvib.sample_rate import check_sample_rate
+from scanvib.sampled import design_from_config
+from scanvib.scan import speed_command
+from scanvib.simulate import simulate
 
 PAPER = PRESETS["paper"]
 

@@ -513,7 +513,7 @@ def test_samples_file_with_a_bom_is_read(paper: Config, tmp_path: Path) -> None:
 def test_second_sweep_on_the_same_out_is_refused_while_the_first_holds_the_lock(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from scanvib.sweep import sweep_lock
+    from scanvib.sweep_lock import sweep_lock
 
     out = tmp_path / "s.csv"
     argv = ["sweep", *FAST, "--grid", "controller.beta=5,10", "--out", str(out)]

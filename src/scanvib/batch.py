@@ -17,10 +17,10 @@ peak-to-peak (see :mod:`scanvib.metrics`).
 A run that fails does not stop the batch: its metrics are NaN, its
 ``diverged_at`` is the time of the failure (s; 0 for a run refused or failed
 before it starts), its ``reason`` a code of
-:data:`scanvib.simulate.REASON_NAMES` and its ``failure`` one line saying why
+:data:`scanvib.preflight.REASON_NAMES` and its ``failure`` one line saying why
 (empty for a run that finished). The reasons are those of a single run
-(:func:`scanvib.simulate.preflight` and the divergence bound): the kernel
-screens each run in compiled code (:func:`scanvib.simulate.screen_run`) and
+(:func:`scanvib.preflight.preflight` and the divergence bound): the kernel
+screens each run in compiled code (:func:`scanvib.preflight.screen_run`) and
 hands any run the screen cannot decide with a clear margin to
 :func:`~scanvib.simulate.simulate`, so a batch fails exactly the runs that
 single runs fail. Runs that :func:`~scanvib.simulate.simulate` does not integrate with its
@@ -52,22 +52,17 @@ from .metrics import (
     metrics_start,
 )
 from .params import Config
-from .runs import RunTable
-from .simulate import (
+from .preflight import (
     DIVERGED,
     OK,
     REASON_NAMES,
     RUNAWAY,
     UNSTABLE,
     RunRefusedError,
-    borrow,
-    is_saved,
-    n_saved,
-    rk4_step,
     screen_run,
-    simulate,
-    uses_rk4_kernel,
 )
+from .runs import RunTable
+from .simulate import borrow, is_saved, n_saved, rk4_step, simulate, uses_rk4_kernel
 
 __all__ = ["BatchResult", "RunTable", "run_arrays", "simulate_many"]
 
@@ -131,7 +126,7 @@ def _run_one(
     """One run with its own scratch (the owners of the borrowed views); (fail, rows, reason).
 
     ``reason`` is :data:`~scanvib.simulate.OK`, ``DIVERGED``, a pre-run failure
-    of :func:`~scanvib.simulate.screen_run` (then nothing is integrated, fail = 0),
+    of :func:`~scanvib.preflight.screen_run` (then nothing is integrated, fail = 0),
     or -1: the screen could not decide, the caller runs it through ``simulate``.
     """
     verdict = screen_run(p, dt)
@@ -234,7 +229,7 @@ class BatchResult:
         divergence; empty for a run that never started), when asked for.
     reason : numpy.ndarray
         Shape (N,) int8: why each run failed, a code of
-        :data:`scanvib.simulate.REASON_NAMES` (0: it finished).
+        :data:`scanvib.preflight.REASON_NAMES` (0: it finished).
     failure : tuple of str
         Why each run failed, one line each ("": it finished); the name of the
         reason, a colon, then the explanation.

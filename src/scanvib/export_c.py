@@ -9,7 +9,7 @@ Saturation must be in the vectors: with ``actuator.u_max = inf`` the export sets
 to half the test run's peak |u| (2 digits) and says so; a finite u_max the run does not
 reach scales the test run's speed command (an input, not a design constant) up.
 
-Sample-rate rule: the one of the simulator, :func:`scanvib.sampled.check_sample_rate` (ω_max·h
+Sample-rate rule: the one of the simulator, :func:`scanvib.sample_rate.check_sample_rate` (ω_max·h
 ≤ 0.6 and the sampled loop's spectral radius < 1; the paper's ω_max = 368 rad/s needs f_s ≥
 613.7 Hz); a warning if one more sample of delay would make the spectral radius ≥ 1. The size
 of the vector run is checked (:func:`scanvib.budget.check_run`) before anything else.
@@ -35,12 +35,8 @@ from .export_c_templates import Precision
 from .files import csv_text, prepare_dir, provenance, write_json, write_text
 from .hybrid import SAMPLE_COLUMNS
 from .params import MEMS_SENSORS, Config
-from .sampled import (
-    Controller,
-    DiscreteDesign,
-    check_sample_rate,
-    design_from_config,
-)
+from .sample_rate import check_sample_rate
+from .sampled import Controller, DiscreteDesign, design_from_config
 from .simulate import simulate
 
 #: float64: 1e-9 of |u| (floor 1e-3 u_max); float32: 1e-3 of u_max (see float32_estimate).

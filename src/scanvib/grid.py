@@ -405,7 +405,7 @@ class Sweep:
 
         A sweep where only some runs are refused runs, and flags those rows.
         """
-        from .simulate import RunRefusedError, preflight
+        from .preflight import RunRefusedError, preflight
 
         first = None
         for config in configs:

@@ -28,6 +28,8 @@ from .errors import diverged
 from .loop import N_OUT, P_ALPHA, P_BT, P_CT, P_T, head_own_acceleration, pack
 from .params import Config
 from .plant import drive_acceleration, relative_acceleration
+from .preflight import SAMPLED_UNSTABLE, RunFailedError, substep_refusal
+from .sample_rate import has_feedback, spectral_radius
 from .sampled import (
     CATD,
     CQ1,
@@ -45,12 +47,10 @@ from .sampled import (
     DiscreteDesign,
     controller_step,
     design_from_config,
-    has_feedback,
-    spectral_radius,
 )
 from .scan import speed_command
 from .sensors import quantize, read_accelerometer
-from .simulate import SAMPLED_UNSTABLE, RunFailedError, SimulationResult, substep_refusal
+from .simulate import SimulationResult
 from .surface import disturbance_table, lookup
 
 N_PLANT = 4
@@ -331,9 +331,9 @@ def run_design(
 
     Before the run: its cost (:func:`scanvib.budget.check_run`), the plant's
     RK4 sub-step (:func:`scanvib.simulate.substep_refusal`) and, for a design
-    with feedback (:func:`scanvib.sampled.has_feedback`), the spectral radius
+    with feedback (:func:`scanvib.sample_rate.has_feedback`), the spectral radius
     of the sampled linear loop of this plant under this design: ≥ 1 is a
-    failed run at t = 0 (:data:`scanvib.simulate.SAMPLED_UNSTABLE`). This is
+    failed run at t = 0 (:data:`scanvib.preflight.SAMPLED_UNSTABLE`). This is
     the exact stability rule for any discrete design, the paper's, a baseline
     (:mod:`scanvib.baselines`) or one designed on another plant; a design
     without feedback (passive, open-loop input) leaves the plant to itself.

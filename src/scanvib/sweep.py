@@ -42,7 +42,6 @@ from __future__ import annotations
 import contextlib
 import json
 import math
-import os
 import shutil
 import sys
 import time
@@ -62,6 +61,7 @@ from .files import atomic_open, check_file_target, sidecar_path, write_json
 from .grid import BYTES_PER_CONFIG, Sweep
 from .metrics import METRIC_NAMES
 from .runs import RunTable
+from .sweep_lock import lock_path, parts_dir, sweep_lock
 from .validation import MATCHED
 
 FORMATS = {".csv": "csv", ".parquet": "parquet"}
@@ -206,79 +206,6 @@ class SweepReport:
     resumed: int
     diverged: int
     already_complete: bool = False
-
-
-def parts_dir(out: Path) -> Path:
-    """The folder holding the finished chunks of ``out``."""
-    return out.with_name(out.name + ".parts")
-
-
-def lock_path(out: Path) -> Path:
-    """The lock file of a sweep into ``out``."""
-    return out.with_name(out.name + ".lock")
-
-
-#: First line of a sweep's lock file (so that only such a file is ever removed).
-LOCK_MARK = "scanvib sweep lock"
-
-
-@contextlib.contextmanager
-def sweep_lock(out: str | Path) -> Iterator[Path]:
-    """Hold the exclusive lock of a sweep into ``out`` (see the module docstring).
-
-    Raises
-    ------
-    OutputError
-        If another process holds it, or a file of that name that scanvib did
-        not write is in the way.
-    """
-    import fcntl
-
-    out = Path(out)
-    path = lock_path(out)
-    while True:
-        try:
-            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
-        except OSError as exc:
-            reason = exc.strerror or type(exc).__name__
-            raise OutputError(f"cannot create the sweep lock {str(path)!r}: {reason}") from None
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            os.close(fd)
-            raise OutputError(
-                f"another sweep is writing {str(out)!r} (it holds {path.name}); wait for it to "
-                "finish, or write to another file"
-            ) from None
-        try:  # the holder we waited for may have removed the file as it finished
-            same = os.path.samestat(os.fstat(fd), os.stat(path))
-        except FileNotFoundError:
-            same = False
-        if same:
-            break
-        os.close(fd)
-    try:
-        old = os.pread(fd, 4096, 0).decode("utf-8", "replace")
-        if old and not old.startswith(LOCK_MARK):
-            raise OutputError(
-                f"{str(path)!r} is in the way of the sweep's lock file and was not written by "
-                "scanvib; refusing to overwrite it"
-            )
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"{LOCK_MARK}\npid {os.getpid()}\n".encode(), 0)
-    except OSError as exc:  # not a regular file (a FIFO, a device): not ours either
-        os.close(fd)
-        reason = exc.strerror or type(exc).__name__
-        raise OutputError(f"{str(path)!r} cannot be the sweep's lock file: {reason}") from None
-    except BaseException:
-        os.close(fd)  # not ours to remove
-        raise
-    try:
-        yield path
-    finally:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(path)  # while still holding the lock
-        os.close(fd)
 
 
 def _chunk_path(parts: Path, k: int, fmt: str) -> Path:
@@ -569,25 +496,6 @@ class SweepRunner:
         self._write_manifest(complete=True, diverged=failures)
         self._clean_parts()
         return SweepReport(self.out, rows, self.n_chunks, len(pending), len(done), failures)
-
-
-def swept_keys(grid: list[str] | None = None, samples: str | Path | None = None) -> frozenset[str]:
-    """The ``section.key`` a sweep sets for each run (beside :data:`STUDY_SETS`).
-
-    A user's own setting of one of them (``--beta 99 --grid controller.beta=5,10``)
-    has no effect. The grid keys are parsed from the items; a samples file's
-    keys from its header (at most its first 64 kB are read). Unparsable items
-    give no key (the sweep itself reports them).
-    """
-    keys = {item.partition("=")[0].strip() for item in grid or () if "=" in item}
-    if samples is not None and Path(samples).is_file():  # never a FIFO or a device
-        try:
-            with Path(samples).open("rb") as handle:
-                head = handle.read(65536).decode("utf-8-sig", "replace")
-        except OSError:
-            head = ""
-        keys |= {k.strip() for k in head.splitlines()[0].split(",")} if head else set()
-    return frozenset(k for k in keys if k)
 
 
 def run_sweep(

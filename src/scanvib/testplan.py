@@ -265,6 +265,19 @@ def min_duration(rate: float, moving: float) -> float:
     return duration
 
 
+def _check_limits(
+    config: Config, u_max: float, speed_max: float, rate: float | None
+) -> tuple[float, float, float]:
+    """The plan's input and speed limits and its rate (the controller's when not given), checked."""
+    u_max = _check("u_max", u_max, 0.0, f"a finite number > 0 and <= {U_LIMIT:g}", U_LIMIT)
+    speed_max = _check("speed_max", speed_max, 0.0, f"> 0 and <= {SPEED_LIMIT:g} m/s",
+                       SPEED_LIMIT)  # fmt: skip
+    if rate is None:
+        rate = config.controller.sample_rate or DEFAULT_RATE
+    rate = _check("rate", rate, 0.0, f"> 0 and <= {MAX_RATE:g} Hz", MAX_RATE)
+    return u_max, speed_max, rate
+
+
 def make_plan(
     config: Config,
     *,
@@ -305,12 +318,7 @@ def make_plan(
         For a limit, duration, rate or band out of range, or a plan too big
         for this machine (:func:`check_plan_cost`, before anything is allocated).
     """
-    u_max = _check("u_max", u_max, 0.0, f"a finite number > 0 and <= {U_LIMIT:g}", U_LIMIT)
-    speed_max = _check("speed_max", speed_max, 0.0, f"> 0 and <= {SPEED_LIMIT:g} m/s",
-                       SPEED_LIMIT)  # fmt: skip
-    if rate is None:
-        rate = config.controller.sample_rate or DEFAULT_RATE
-    rate = _check("rate", rate, 0.0, f"> 0 and <= {MAX_RATE:g} Hz", MAX_RATE)
+    u_max, speed_max, rate = _check_limits(config, u_max, speed_max, rate)
     duration = _check("duration", duration, 0.0, f"> 0 and <= {MAX_PLAN:g} s", MAX_PLAN)
     if not (isinstance(acc_max, int | float) and acc_max > 0):
         raise ParameterError(f"testplan acc_max = {acc_max!r} is out of range; allowed: > 0")
@@ -363,12 +371,7 @@ def shortest_duration(config: Config, *, u_max: float, speed_max: float,
     ParameterError
         For a limit or rate out of range (as :func:`make_plan`).
     """
-    u_max = _check("u_max", u_max, 0.0, f"a finite number > 0 and <= {U_LIMIT:g}", U_LIMIT)
-    speed_max = _check("speed_max", speed_max, 0.0, f"> 0 and <= {SPEED_LIMIT:g} m/s",
-                       SPEED_LIMIT)  # fmt: skip
-    if rate is None:
-        rate = config.controller.sample_rate or DEFAULT_RATE
-    rate = _check("rate", rate, 0.0, f"> 0 and <= {MAX_RATE:g} Hz", MAX_RATE)
+    u_max, speed_max, rate = _check_limits(config, u_max, speed_max, rate)
     levels = (u_max, -u_max, 0.5 * u_max, -0.5 * u_max)
     moving = _dry_run_steps(config, 1.0 / rate, levels, SPEED_SHARE * speed_max, u_max)
     return min_duration(rate, moving)

@@ -98,7 +98,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from ..sweep import lock_path, parts_dir, run_sweep
+    from ..sweep import run_sweep
+    from ..sweep_lock import lock_path, parts_dir
 
     built = assembled_from_args(args)
     check_settings(built.config, built.explicit)  # the swept keys are checked by run_sweep
