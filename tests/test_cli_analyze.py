@@ -120,3 +120,21 @@ def test_console_script_writes_every_output(tmp_path: Path) -> None:
     maps = data["stability_maps"]
     assert [m["x"]["name"] + "," + m["y"]["name"] for m in maps] == ["alpha,T", "alpha,beta"]
     assert len(maps[0]["max_real_part"]) == 3 and len(maps[0]["max_real_part"][0]) == 4
+
+
+@pytest.mark.parametrize(
+    ("args", "field"),
+    [
+        (["--T", "1e-200"], "controller.T = 1e-200"),
+        (["--T", "1e200"], "controller.T = 1e+200"),
+        (["--set", "plant.ks_ms=1e300"], "plant.ks_ms = 1e+300"),
+    ],
+)
+def test_values_beyond_floating_point_are_one_line(
+    capsys: pytest.CaptureFixture[str], args: list[str], field: str
+) -> None:
+    """They used to overflow inside the analysis (an internal error); now the field is named."""
+    code = main(["analyze", *args])
+    out, err = capsys.readouterr()
+    assert code == 2 and out == "" and err.count("\n") == 1
+    assert err.startswith(f"scanvib: error: {field} is out of range") and "[1e-09, 1e+09]" in err

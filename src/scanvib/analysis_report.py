@@ -31,6 +31,7 @@ from .analysis import (
     routh_hurwitz_quartic,
     stability_margins,
 )
+from .errors import ParameterError
 from .files import prepare_dir, write_text
 from .linear import controller_model, plant_model
 from .params import Config
@@ -56,7 +57,59 @@ def _boundaries(config: Config) -> dict[str, dict[str, float | None]]:
     return out
 
 
+#: Magnitudes of the model's parameters whose products the analysis can form in floating point.
+ANALYSIS_RANGE = (1e-9, 1e9)
+
+
+def _extreme_field(config: Config) -> tuple[str, float] | None:
+    """The plant, controller or reference value furthest outside :data:`ANALYSIS_RANGE`."""
+    lo, hi = ANALYSIS_RANGE
+    worst, where = 0.0, None
+    for section in ("plant", "controller", "reference"):
+        for key, value in getattr(config, section).to_dict().items():
+            if isinstance(value, bool) or not isinstance(value, int | float) or value == 0:
+                continue
+            size = abs(float(value))
+            if not math.isfinite(size):
+                continue
+            off = max(math.log10(size / hi), math.log10(lo / size), 0.0)
+            if off > worst:
+                worst, where = off, (f"{section}.{key}", float(value))
+    return where
+
+
 def build_analysis(
+    config: Config,
+    *,
+    Q_beta: Any = None,
+    Q_z: Any = None,
+    beta_range: tuple[float, float] = DEFAULT_BETA_RANGE,
+) -> dict[str, Any]:
+    """Every analysis quantity of one design (see :func:`_build_analysis`).
+
+    Raises
+    ------
+    ParameterError
+        When the design's numbers are beyond what the analysis can compute in
+        double precision (a value far outside :data:`ANALYSIS_RANGE`), naming it.
+    """
+    try:
+        return _build_analysis(config, Q_beta=Q_beta, Q_z=Q_z, beta_range=beta_range)
+    except (ArithmeticError, np.linalg.LinAlgError) as exc:
+        field = _extreme_field(config)
+        lo, hi = ANALYSIS_RANGE
+        if field is None:
+            raise ParameterError(
+                f"the linear analysis of this design fails in floating point ({exc}); allowed: "
+                f"parameters with magnitudes in [{lo:g}, {hi:g}]"
+            ) from None
+        raise ParameterError(
+            f"{field[0]} = {field[1]:g} is out of range for the linear analysis (it overflows "
+            f"in floating point); allowed: a magnitude in [{lo:g}, {hi:g}]"
+        ) from None
+
+
+def _build_analysis(
     config: Config,
     *,
     Q_beta: Any = None,
