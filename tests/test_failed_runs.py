@@ -22,13 +22,7 @@ from scipy.linalg import expm
 from scanvib.analysis import closed_loop_poles, max_real_part
 from scanvib.baselines import pi_design
 from scanvib.batch import simulate_many
-from scanvib.errors import ParameterError, SimulationError
-from scanvib.export_c import export_c
-from scanvib.hybrid import run_design, simulate_sampled
-from scanvib.linear import closed_loop_model
-from scanvib.loop import pack
-from scanvib.params import PRESETS, Config
-from scanvib.preflight import (
+from scanvib.errors import (
     DIVERGED,
     OK,
     RUNAWAY,
@@ -36,13 +30,17 @@ from scanvib.preflight import (
     SAMPLED_UNSTABLE,
     STEP,
     UNSTABLE,
+    ParameterError,
     RunFailedError,
     RunRefusedError,
-    loop_poles,
-    preflight,
-    rk4_gain,
-    screen_run,
+    SimulationError,
 )
+from scanvib.export_c import export_c
+from scanvib.hybrid import run_design, simulate_sampled
+from scanvib.linear import closed_loop_model
+from scanvib.loop import pack
+from scanvib.params import PRESETS, Config
+from scanvib.preflight import loop_poles, preflight, rk4_gain, screen_run
 from scanvib.sample_rate import check_sample_rate
 from scanvib.sampled import design_from_config
 from scanvib.scan import speed_command

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from scanvib.cli import main
-from scanvib.hybrid import substeps
 from scanvib.logs import log_from_samples, write_log
 from scanvib.loop import COLUMNS
 from scanvib.params import PRESETS
 from scanvib.replay import REPLAY_COLUMNS, replay
+from scanvib.sampled import substeps
 from scanvib.simulate import simulate
 
 #: The mems rig without the standstill calibration, so the simulator's controller uses zero

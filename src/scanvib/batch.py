@@ -17,7 +17,7 @@ peak-to-peak (see :mod:`scanvib.metrics`).
 A run that fails does not stop the batch: its metrics are NaN, its
 ``diverged_at`` is the time of the failure (s; 0 for a run refused or failed
 before it starts), its ``reason`` a code of
-:data:`scanvib.preflight.REASON_NAMES` and its ``failure`` one line saying why
+:data:`scanvib.errors.REASON_NAMES` and its ``failure`` one line saying why
 (empty for a run that finished). The reasons are those of a single run
 (:func:`scanvib.preflight.preflight` and the divergence bound): the kernel
 screens each run in compiled code (:func:`scanvib.preflight.screen_run`) and
@@ -40,7 +40,16 @@ import numpy as np
 from numba import njit, prange
 
 from .budget import check_run
-from .errors import ParameterError, SimulationError
+from .errors import (
+    DIVERGED,
+    OK,
+    REASON_NAMES,
+    RUNAWAY,
+    UNSTABLE,
+    ParameterError,
+    RunRefusedError,
+    SimulationError,
+)
 from .loop import N_OUT, N_PARAMS, N_STATES, initial_state, output_row, pack
 from .metrics import (
     METRIC_NAMES,
@@ -52,15 +61,7 @@ from .metrics import (
     metrics_start,
 )
 from .params import Config
-from .preflight import (
-    DIVERGED,
-    OK,
-    REASON_NAMES,
-    RUNAWAY,
-    UNSTABLE,
-    RunRefusedError,
-    screen_run,
-)
+from .preflight import screen_run
 from .runs import RunTable
 from .simulate import borrow, is_saved, n_saved, rk4_step, simulate, uses_rk4_kernel
 
@@ -229,7 +230,7 @@ class BatchResult:
         divergence; empty for a run that never started), when asked for.
     reason : numpy.ndarray
         Shape (N,) int8: why each run failed, a code of
-        :data:`scanvib.preflight.REASON_NAMES` (0: it finished).
+        :data:`scanvib.errors.REASON_NAMES` (0: it finished).
     failure : tuple of str
         Why each run failed, one line each ("": it finished); the name of the
         reason, a colon, then the explanation.

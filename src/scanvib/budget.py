@@ -215,15 +215,13 @@ def _component_costs(config: Any) -> list[tuple[str, float, float, str]]:
     return parts
 
 
-def run_cost(config: Any, *, keep_trajectory: bool = True) -> tuple[float, float]:
+def run_cost(config: Any) -> tuple[float, float]:
     """Estimated peak memory (bytes) and compute time (s) of one :func:`~scanvib.simulate.simulate`.
 
     Parameters
     ----------
     config : Config
-        The run.
-    keep_trajectory : bool
-        Whether the run's trajectory is kept (else only metrics).
+        The run (its trajectory is kept, as :func:`~scanvib.simulate.simulate` keeps it).
     """
     parts = _component_costs(config)
     return sum(p[1] for p in parts), sum(p[2] for p in parts)
@@ -232,8 +230,9 @@ def run_cost(config: Any, *, keep_trajectory: bool = True) -> tuple[float, float
 def check_run(config: Any, runs: int = 1, *, what: str | None = None) -> None:
     """Refuse ``runs`` runs of ``config`` whose cost is over the limits (see :func:`check_cost`).
 
-    With one run the largest cost component is named (its field and value);
-    with several, ``what`` names what multiplies them (e.g. the grid).
+    The largest cost component of one run is named (its field and value); for
+    several runs, ``what`` names what multiplies them (e.g. the grid; default
+    ``"N runs"``).
 
     Examples
     --------
@@ -250,9 +249,9 @@ def check_run(config: Any, runs: int = 1, *, what: str | None = None) -> None:
     parts = _component_costs(config)
     total_bytes = sum(p[1] for p in parts)
     total_seconds = sum(p[2] for p in parts)
-    if runs > 1 and what is not None:
+    if runs > 1:
         # Batches keep one run's trajectory per worker, but every run's time.
-        check_cost(what, nbytes=total_bytes, seconds=total_seconds * runs,
+        check_cost(what or f"{runs} runs", nbytes=total_bytes, seconds=total_seconds * runs,
                    allowed="fewer runs or shorter ones")  # fmt: skip
     worst = max(parts, key=lambda p: max(p[1] / memory_limit(), p[2] / time_limit()))
     check_cost(worst[0], nbytes=total_bytes, seconds=total_seconds, allowed=worst[3])

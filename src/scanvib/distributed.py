@@ -4,7 +4,7 @@ Nothing here is imported unless ``--scheduler`` or ``--workers`` is given, so
 the default single-machine path needs no Dask. Install with
 ``pip install 'scanvib[dask]'``.
 
-Each chunk is one task, :func:`scanvib.sweep.compute_chunk` with the serial
+Each chunk is one task, :func:`scanvib.sweep_chunk.compute_chunk` with the serial
 kernel (the cluster supplies the parallelism: one task per worker thread).
 At most ``2 ×`` the cluster's thread count of chunks are in flight, so memory
 stays bounded for any sweep size, and chunks are handed back as they finish
@@ -114,7 +114,7 @@ def dask_executor(client: Any, in_flight: int | None = None) -> Any:
         completion order.
     """
     distributed = _import_distributed()
-    from .sweep import compute_chunk
+    from .sweep_chunk import compute_chunk
 
     limit = in_flight or 2 * _threads(client)
 

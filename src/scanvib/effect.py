@@ -50,11 +50,15 @@ class Rule:
         ``applies(config) -> bool``.
     switch : str
         What the user must set for the fields to count (for the message).
+    shows : tuple of str
+        The switch fields whose values say why the rule does not apply (the
+        message's "while ..." part).
     """
 
     keys: tuple[str, ...]
     applies: Callable[[Config], bool]
     switch: str
+    shows: tuple[str, ...]
 
 
 def _keys(section: str, *names: str) -> tuple[str, ...]:
@@ -92,109 +96,153 @@ _SENSOR_KEYS = tuple(
     if name not in ("enabled", "seed", "calibration_time")
 )
 
+_PLANT = ("plant.linear", "plant.friction")
+_SURFACE = ("surface.profile",)
+_FAULTS = ("faults.kind",)
+
 #: Every dependency of a field on a switch.
 RULES: tuple[Rule, ...] = (
-    Rule(_SENSOR_KEYS, lambda c: c.sensors.enabled, "sensors.enabled = true"),
+    Rule(_SENSOR_KEYS, lambda c: c.sensors.enabled, "sensors.enabled = true", ("sensors.enabled",)),
     Rule(
         ("sensors.seed",),
         lambda c: (
             c.sensors.enabled and (c.sensors.drive_acc_noise > 0 or c.sensors.head_acc_noise > 0)
         ),
         "sensors.enabled = true with a noise density > 0",
+        ("sensors.enabled", "sensors.drive_acc_noise", "sensors.head_acc_noise"),
     ),
     Rule(
         ("sensors.calibration_time",),
         lambda c: c.sensors.enabled and c.sensors.calibrate_bias,
         "sensors.enabled = true and sensors.calibrate_bias = true",
+        ("sensors.enabled", "sensors.calibrate_bias"),
     ),
     Rule(
         _keys("controller", "alpha", "beta", "T", "feedforward"),
         lambda c: c.controller.kind == "paper",
         "controller.kind = 'paper'",
+        ("controller.kind",),
     ),
     Rule(
         ("controller.passive_input",),
         lambda c: c.controller.kind == "passive",
         "controller.kind = 'passive'",
+        ("controller.kind",),
     ),
     Rule(
         _keys("controller", "delay", "spike_threshold", "recover_samples", "offset_tracking"),
         _monitored,
         "controller.sample_rate > 0 with controller.kind = 'paper'",
+        ("controller.sample_rate", "controller.kind"),
     ),
     Rule(
         ("controller.stuck_samples",),
         lambda c: _monitored(c) and _stuck_can_work(c),
         "controller.sample_rate > 0, sensors.enabled = true and accelerometer noise well above "
         "the lsb (exact repeats of quiet readings are normal, not a stuck sensor)",
+        ("controller.sample_rate", "controller.kind", "sensors.enabled"),
     ),
-    Rule(("simulation.solver",), lambda c: not _sampled(c), "controller.sample_rate = 0"),
+    Rule(
+        ("simulation.solver",),
+        lambda c: not _sampled(c),
+        "controller.sample_rate = 0",
+        ("controller.sample_rate",),
+    ),
     Rule(
         ("simulation.reference_rtol",),
         lambda c: not _sampled(c) and c.simulation.solver == "reference",
         "simulation.solver = 'reference'",
+        ("controller.sample_rate", "simulation.solver"),
     ),
     Rule(
         ("actuator.anti_windup",),
         lambda c: math.isfinite(c.actuator.u_max) or math.isfinite(c.actuator.rate_max),
         "a finite actuator.u_max or actuator.rate_max",
+        ("actuator.u_max", "actuator.rate_max"),
     ),
-    Rule(("plant.friction",), lambda c: not c.plant.linear, "plant.linear = false"),
-    Rule(("plant.d",), _friction("deadzone"), "plant.linear = false, plant.friction = 'deadzone'"),
+    Rule(
+        ("plant.friction",), lambda c: not c.plant.linear, "plant.linear = false", ("plant.linear",)
+    ),
+    Rule(
+        ("plant.d",),
+        _friction("deadzone"),
+        "plant.linear = false, plant.friction = 'deadzone'",
+        _PLANT,
+    ),
     Rule(
         _keys("plant", "friction_static", "friction_coulomb", "stick_velocity"),
         _friction("coulomb", "viscous_coulomb"),
         "plant.linear = false, plant.friction = 'coulomb' or 'viscous_coulomb'",
+        _PLANT,
     ),
     Rule(
         ("plant.friction_viscous",),
         _friction("viscous_coulomb"),
         "plant.linear = false, plant.friction = 'viscous_coulomb'",
+        _PLANT,
     ),
     Rule(
         _keys("surface", "normal_load", "length"),
         lambda c: c.surface.profile != "none",
         "surface.profile other than 'none'",
+        _SURFACE,
     ),
-    Rule(_keys("surface", "amplitude", "wavelength"), _profile("sine"), "surface.profile = 'sine'"),
+    Rule(
+        _keys("surface", "amplitude", "wavelength"),
+        _profile("sine"),
+        "surface.profile = 'sine'",
+        _SURFACE,
+    ),
     Rule(
         _keys("surface", "rms", "correlation_length", "seed"),
         _profile("random"),
         "surface.profile = 'random'",
+        _SURFACE,
     ),
     Rule(
         _keys("surface", "bump_height", "bump_width", "bump_spacing", "step_height"),
         _profile("bumps"),
         "surface.profile = 'bumps'",
+        _SURFACE,
     ),
-    Rule(("surface.file",), _profile("file"), "surface.profile = 'file'"),
+    Rule(("surface.file",), _profile("file"), "surface.profile = 'file'", _SURFACE),
     Rule(
         _keys("scan", "lines", "line_length", "dwell", "return_speed"),
         lambda c: c.scan.pattern == "raster",
         "scan.pattern = 'raster'",
+        ("scan.pattern",),
     ),
     Rule(
         _keys("faults", "signal", "start"),
         lambda c: c.faults.kind != "none",
         "faults.kind other than 'none'",
+        _FAULTS,
     ),
     Rule(
         ("faults.duration",),
         lambda c: c.faults.kind not in ("none", "spike"),
         "faults.kind = 'dropout', 'nan' or 'stuck' (a spike lasts one sample)",
+        _FAULTS,
     ),
-    Rule(("faults.magnitude",), lambda c: c.faults.kind == "spike", "faults.kind = 'spike'"),
+    Rule(
+        ("faults.magnitude",), lambda c: c.faults.kind == "spike", "faults.kind = 'spike'", _FAULTS
+    ),
 )
+
+
+def _inert_rules(config: Config) -> dict[str, Rule]:
+    """``section.key`` → the (first) rule that makes it take no effect in ``config``."""
+    out: dict[str, Rule] = {}
+    for rule in RULES:
+        if not rule.applies(config):
+            for key in rule.keys:
+                out.setdefault(key, rule)
+    return out
 
 
 def inert_keys(config: Config) -> dict[str, str]:
     """The fields that take no effect in ``config``: ``section.key`` → the switch they need."""
-    out: dict[str, str] = {}
-    for rule in RULES:
-        if not rule.applies(config):
-            for key in rule.keys:
-                out.setdefault(key, rule.switch)
-    return out
+    return {key: rule.switch for key, rule in _inert_rules(config).items()}
 
 
 def _value(config: Config, key: str) -> Any:
@@ -245,9 +293,9 @@ def check_settings(
     ParameterError
         Naming the key, its value and the switch that would make it count.
     """
-    inert = inert_keys(config)
+    inert = _inert_rules(config)
     for run in runs:
-        inert = {k: v for k, v in inert.items() if k in inert_keys(run)}
+        inert = {k: v for k, v in inert.items() if k in _inert_rules(run)}
     for key in sorted(set(explicit)):
         if key in fixed:
             raise ParameterError(
@@ -255,38 +303,12 @@ def check_settings(
                 f"allowed: leave {key} unset"
             )
         if key in inert:
-            state = _state(config, key)
+            rule = inert[key]
+            state = ", ".join(f"{k} = {_shown(_value(config, k))}" for k in rule.shows)
             raise ParameterError(
-                f"{key} = {_shown(_value(config, key))} has no effect{state}; allowed: set "
-                f"{inert[key]} to make it count, or leave {key} unset"
+                f"{key} = {_shown(_value(config, key))} has no effect while {state}; allowed: "
+                f"set {rule.switch} to make it count, or leave {key} unset"
             )
-
-
-def _state(config: Config, key: str) -> str:
-    """A short description of the switch that is off, e.g. ' while sensors.enabled = false'."""
-    section = key.split(".")[0]
-    switch = {
-        "sensors": "sensors.enabled",
-        "surface": "surface.profile",
-        "scan": "scan.pattern",
-        "faults": "faults.kind",
-    }.get(section)
-    if key in ("controller.alpha", "controller.beta", "controller.T", "controller.feedforward",
-               "controller.passive_input"):  # fmt: skip
-        switch = "controller.kind"
-    elif key.startswith("controller."):
-        switch = "controller.sample_rate" if not _sampled(config) else "controller.kind"
-        if key == "controller.stuck_samples" and _monitored(config):
-            switch = "sensors.enabled"
-    elif key.startswith("plant."):
-        switch = "plant.linear" if config.plant.linear else "plant.friction"
-    elif key.startswith("simulation."):
-        switch = "controller.sample_rate" if _sampled(config) else "simulation.solver"
-    elif key == "actuator.anti_windup":
-        switch = "actuator.u_max"
-    if switch is None:
-        return ""
-    return f" while {switch} = {_shown(_value(config, switch))}"
 
 
 def effective_dict(config: Config) -> dict[str, dict[str, Any]]:

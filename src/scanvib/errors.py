@@ -26,6 +26,12 @@ class OutputError(ScanvibError):
     """An output path cannot be written."""
 
 
+#: Reason codes of a failed run (``scanvib.batch.BatchResult.reason``); 0: the run finished.
+OK, DIVERGED, UNSTABLE, RUNAWAY, STEP, SAMPLE_RATE, SAMPLED_UNSTABLE = range(7)
+#: Short name of each reason code.
+REASON_NAMES = ("", "diverged", "unstable", "runaway", "step", "sample_rate", "sampled_unstable")
+
+
 class SimulationError(ScanvibError):
     """A simulation could not be completed (divergence, solver failure).
 
@@ -48,3 +54,19 @@ def diverged(t: float) -> SimulationError:
         f"simulation diverged at t = {t:.6g} s (a state left the divergence bound or became NaN)",
         time=t,
     )
+
+
+class RunFailedError(SimulationError):
+    """A run that fails or would fail (exit 3); ``reason`` is a code of :data:`REASON_NAMES`."""
+
+    def __init__(self, message: str, time: float, reason: int) -> None:
+        super().__init__(message, time=time)
+        self.reason = reason
+
+
+class RunRefusedError(ParameterError):
+    """A run refused for a setting that cannot work (exit 2); ``reason`` as for a failure."""
+
+    def __init__(self, message: str, reason: int) -> None:
+        super().__init__(message)
+        self.reason = reason

@@ -405,7 +405,8 @@ class Sweep:
 
         A sweep where only some runs are refused runs, and flags those rows.
         """
-        from .preflight import RunRefusedError, preflight
+        from .errors import RunRefusedError
+        from .preflight import preflight
 
         first = None
         for config in configs:

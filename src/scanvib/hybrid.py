@@ -16,19 +16,18 @@ The plant state is y = [x_t, ẋ_t, x̃_s, x̃̇_s]; outputs have the columns of
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit
 
 from . import sensors
 from .budget import check_run
 from .controller import error_signals
-from .errors import diverged
+from .errors import SAMPLED_UNSTABLE, RunFailedError, diverged
 from .loop import N_OUT, P_ALPHA, P_BT, P_CT, P_T, head_own_acceleration, pack
 from .params import Config
 from .plant import drive_acceleration, relative_acceleration
-from .preflight import SAMPLED_UNSTABLE, RunFailedError, substep_refusal
+from .preflight import substep_refusal
+from .results import SimulationResult
 from .sample_rate import has_feedback, spectral_radius
 from .sampled import (
     CATD,
@@ -47,10 +46,10 @@ from .sampled import (
     DiscreteDesign,
     controller_step,
     design_from_config,
+    substeps,
 )
 from .scan import speed_command
 from .sensors import quantize, read_accelerometer
-from .simulate import SimulationResult
 from .surface import disturbance_table, lookup
 
 N_PLANT = 4
@@ -294,11 +293,6 @@ def _record(
     row[11] = err_acc
 
 
-def substeps(period: float, dt: float) -> int:
-    """RK4 sub-steps per controller sample so that each is at most ``dt``."""
-    return max(1, math.ceil(period / dt - 1e-9))
-
-
 def simulate_sampled(
     config: Config, design: DiscreteDesign | None = None, *, check_loop: bool = True
 ) -> SimulationResult:
@@ -333,7 +327,7 @@ def run_design(
     RK4 sub-step (:func:`scanvib.simulate.substep_refusal`) and, for a design
     with feedback (:func:`scanvib.sample_rate.has_feedback`), the spectral radius
     of the sampled linear loop of this plant under this design: ≥ 1 is a
-    failed run at t = 0 (:data:`scanvib.preflight.SAMPLED_UNSTABLE`). This is
+    failed run at t = 0 (:data:`scanvib.errors.SAMPLED_UNSTABLE`). This is
     the exact stability rule for any discrete design, the paper's, a baseline
     (:mod:`scanvib.baselines`) or one designed on another plant; a design
     without feedback (passive, open-loop input) leaves the plant to itself.

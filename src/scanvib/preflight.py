@@ -55,7 +55,14 @@ import math
 import numpy as np
 from numba import njit
 
-from .errors import ParameterError, SimulationError
+from .errors import (
+    OK,
+    RUNAWAY,
+    STEP,
+    UNSTABLE,
+    RunFailedError,
+    RunRefusedError,
+)
 from .loop import (
     ATD,
     N_STATES,
@@ -82,11 +89,10 @@ from .loop import (
 )
 from .params import Config
 from .plant import VISCOUS_COULOMB
+from .sample_rate import sampled_rule_failure
+from .sampled import substeps
 
 __all__ = [
-    "REASON_NAMES",
-    "RunFailedError",
-    "RunRefusedError",
     "loop_jacobian",
     "loop_poles",
     "preflight",
@@ -97,30 +103,10 @@ __all__ = [
 ]
 
 
-#: Reason codes of a failed run (``BatchResult.reason``); 0: the run finished.
-OK, DIVERGED, UNSTABLE, RUNAWAY, STEP, SAMPLE_RATE, SAMPLED_UNSTABLE = range(7)
-#: Short name of each reason code.
-REASON_NAMES = ("", "diverged", "unstable", "runaway", "step", "sample_rate", "sampled_unstable")
 #: States of :func:`loop_jacobian`: the loop [ẋ_t, x̃_s, x̃̇_s, q₁, q₂, u_c], then the reference.
 LOOP_STATES = np.array([V_T, XS, VS, Q1, Q2, UC, VTD, ATD], dtype=np.int64)
 N_LOOP = 6  # loop states of a feedback controller (a passive one: 5, u_c is constant)
 N_JAC = LOOP_STATES.size
-
-
-class RunFailedError(SimulationError):
-    """A run that fails or would fail (exit 3); ``reason`` is a code of :data:`REASON_NAMES`."""
-
-    def __init__(self, message: str, time: float, reason: int) -> None:
-        super().__init__(message, time=time)
-        self.reason = reason
-
-
-class RunRefusedError(ParameterError):
-    """A run refused for a setting that cannot work (exit 2); ``reason`` as for a failure."""
-
-    def __init__(self, message: str, reason: int) -> None:
-        super().__init__(message)
-        self.reason = reason
 
 
 @njit(cache=True)
@@ -216,8 +202,6 @@ def preflight(config: Config) -> RunFailedError | RunRefusedError | None:
             UNSTABLE,
         )
     if ctrl.sample_rate > 0:
-        from .sample_rate import sampled_rule_failure  # it imports this module
-
         refused = sampled_rule_failure(config)
         if refused is not None:
             return refused
@@ -246,7 +230,6 @@ def substep_refusal(
     config: Config, period: float, plant_poles: np.ndarray | None = None
 ) -> RunRefusedError | None:
     """:func:`step_refusal` for the plant's RK4 sub-steps of a sampled run at ``period`` s."""
-    from .hybrid import substeps  # the hybrid module imports this one
 
     if plant_poles is None:
         plant_poles = loop_poles(config)[2]

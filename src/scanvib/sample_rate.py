@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 from scipy.linalg import expm
 
-from .errors import ParameterError
+from .errors import SAMPLE_RATE, ParameterError, RunRefusedError
 from .params import Config
 from .sampled import M_CMD, N_CTRL, N_MEAS, DiscreteDesign, design_from_config
 
@@ -183,7 +183,6 @@ def sampled_rule_failure(config: Config) -> ParameterError | None:
     controller must have a stable continuous loop (checked first by
     :func:`~scanvib.preflight.preflight`, a failed run rather than a refusal).
     """
-    from .preflight import SAMPLE_RATE, RunRefusedError  # preflight imports this module lazily
 
     if config.controller.kind == "passive":
         return None

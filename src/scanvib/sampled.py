@@ -266,6 +266,11 @@ def sample_period(sample_rate: float) -> float:
     return 1.0 / sample_rate
 
 
+def substeps(period: float, dt: float) -> int:
+    """RK4 sub-steps per controller sample so that each is at most ``dt``."""
+    return max(1, math.ceil(period / dt - 1e-9))
+
+
 def limits(config: Config) -> dict[str, Any]:
     """The actuator limits and fault checks of ``config``, as :func:`design` takes them.
 

@@ -19,8 +19,6 @@ rule); every other growth is caught by the divergence bound during the run.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 from numba import njit
 from numba.core import cgutils
@@ -29,7 +27,6 @@ from numba.extending import intrinsic
 from .budget import check_run
 from .errors import SimulationError, diverged
 from .loop import (
-    COLUMNS,
     N_OUT,
     N_STATES,
     initial_state,
@@ -39,38 +36,7 @@ from .loop import (
 )
 from .params import Config
 from .preflight import preflight
-
-
-@dataclass(frozen=True)
-class SimulationResult:
-    """Output of one simulation.
-
-    Attributes
-    ----------
-    config : Config
-        The configuration that produced it.
-    data : numpy.ndarray
-        Shape (n_samples, 12); columns are :data:`scanvib.loop.COLUMNS`, SI units.
-    fault : numpy.ndarray or None
-        Sampled controller only: 1 where the sensor-fault fallback was active.
-    samples : numpy.ndarray or None
-        Sampled controller only: per sample, the raw readings the controller
-        got and its output (:data:`scanvib.hybrid.SAMPLE_COLUMNS`).
-    """
-
-    config: Config
-    data: np.ndarray
-    fault: np.ndarray | None = None
-    samples: np.ndarray | None = None
-
-    def __getitem__(self, name: str) -> np.ndarray:
-        """A column by name, e.g. ``result["rel_acc"]``."""
-        return self.data[:, COLUMNS.index(name)]
-
-    @property
-    def t(self) -> np.ndarray:
-        """Sample times, in s."""
-        return self.data[:, 0]
+from .results import SimulationResult
 
 
 @intrinsic
@@ -331,17 +297,17 @@ def simulate(config: Config, *, check_loop: bool = True) -> SimulationResult:
     ------
     ParameterError
         If the run is too large for this machine, or a setting cannot work
-        (:class:`~scanvib.preflight.RunRefusedError`: a step or a sample rate
+        (:class:`~scanvib.errors.RunRefusedError`: a step or a sample rate
         the design cannot use).
     SimulationError
-        If the run fails (:class:`~scanvib.preflight.RunFailedError`: an
+        If the run fails (:class:`~scanvib.errors.RunFailedError`: an
         unstable loop, at t = 0) or diverges; the message names the time.
     """
     check_run(config)
     if check_loop and (failure := preflight(config)) is not None:
         raise failure
     if config.controller.sample_rate > 0:
-        from .hybrid import simulate_sampled  # the hybrid module imports this one
+        from .hybrid import simulate_sampled  # lazy: only sampled runs need the hybrid kernel
 
         # preflight() has applied every rule of run_design already (one design, one rule).
         return simulate_sampled(config, check_loop=False)

@@ -52,71 +52,27 @@ from typing import IO, Any
 
 import numpy as np
 
-from .batch import simulate_many
 from .budget import check_cost, format_bytes
-from .config import split_key
 from .effect import check_settings
 from .errors import ConfigError, OutputError, ParameterError
 from .files import atomic_open, check_file_target, sidecar_path, write_json
 from .grid import BYTES_PER_CONFIG, Sweep
 from .metrics import METRIC_NAMES
-from .runs import RunTable
+from .sweep_chunk import FAILURE_COLUMN, STATUS_COLUMN, compute_chunk
 from .sweep_lock import lock_path, parts_dir, sweep_lock
 from .validation import MATCHED
 
 FORMATS = {".csv": "csv", ".parquet": "parquet"}
-#: Time of a run's failure (divergence or another reason), s; NaN if it finished.
-STATUS_COLUMN = "diverged_at"
-#: Why a run failed (empty: it finished).
-FAILURE_COLUMN = "failure"
 #: Estimated bytes of one cell of the result table on disk (a float in
 #: shortest round-trip form and its separator).
 CELL_BYTES = 24
-#: The config fields the sweep itself sets: none. Each run is the base
-#: configuration with the grid's (or samples file's) keys; every other
-#: setting takes effect as given. A key that is both set and swept is a
-#: user's question for the lead's settings check, not an override here.
+#: The config fields the sweep itself sets: none beyond the swept keys. Each run
+#: is the base configuration with the grid's (or samples file's) keys; a key the
+#: user both set and swept is refused by :func:`run_sweep` (``user_keys``).
 STUDY_SETS: frozenset[str] = frozenset()
 
 #: A chunk executor: takes (index, base, columns) tasks, yields (index, result).
 Executor = Callable[[Iterable[tuple[int, Any, dict[str, list[Any]]]]], Iterator[tuple[int, Any]]]
-
-
-def compute_chunk(base: Any, columns: dict[str, list[Any]], parallel: bool = True) -> dict:
-    """Simulate one chunk: its varied values (as stored) then every metric.
-
-    Runs in-process or as a Dask task, so it takes and returns plain data.
-    """
-    table = RunTable(base, columns)
-    configs = table.configs()
-    result = simulate_many(configs, parallel=parallel)
-    out: dict[str, Any] = {}
-    for key in table.keys:
-        section, name = split_key(key)
-        out[key] = [getattr(getattr(c, section), name) for c in configs]
-    for j, name in enumerate(METRIC_NAMES):
-        out[name] = result.metrics[:, j].copy()
-    out[STATUS_COLUMN] = result.diverged_at.copy()
-    out[FAILURE_COLUMN] = failure_reasons(result)
-    return out
-
-
-def failure_reasons(result: Any) -> list[str]:
-    """Why each run of a batch result failed (``""``: it finished).
-
-    Uses the per-run reasons of the batch result when it has them (its
-    ``failure`` list), else ``"diverged"`` for each run with a finite
-    ``diverged_at``. A reason is one line; commas are kept (CSV quotes them).
-    """
-    n = len(result.diverged_at)
-    given = getattr(result, "failure", None)
-    reasons = []
-    for i in range(n):
-        text = given[i] if given is not None else None
-        if not text:
-            text = "diverged" if math.isfinite(float(result.diverged_at[i])) else ""
-        reasons.append(" ".join(str(text).split()))
-    return reasons
 
 
 def failed(chunk: dict[str, Any]) -> int:
