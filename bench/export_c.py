@@ -5,7 +5,7 @@ float32; its ``test_vectors`` program, compiled with ``gcc -O2``, replays the
 3000 recorded samples many times and reports ns per step (``clock()``, the
 replay loop included). The same samples then go through
 
-* ``scanvib.sampled.Controller.step`` (the Python object: one call per sample), and
+* ``scanvib.discrete.sampled.Controller.step`` (the Python object: one call per sample), and
 * the compiled ``controller_step`` called in a loop inside numba,
 
 and the ratios to the float64 C step are printed. Each figure is the best of
@@ -32,10 +32,8 @@ import numpy as np
 from numba import njit
 
 from run import best  # the timer of bench/run.py (this folder is on sys.path)
-from scanvib import __version__
-from scanvib.export_c import export_c
-from scanvib.params import PRESETS
-from scanvib.sampled import (
+from scanvib.config.params import PRESETS
+from scanvib.discrete.sampled import (
     CU,
     N_CTRL,
     N_HEALTH,
@@ -44,6 +42,8 @@ from scanvib.sampled import (
     controller_step,
     design_from_config,
 )
+from scanvib.export.c import export_c
+from scanvib.version import __version__
 
 
 @njit(cache=True)

@@ -4,9 +4,9 @@ Each draw is a plant from a seeded Latin hypercube over the ranges of
 ``tests/test_identify.py`` (k_s/m_s 500-10000 and c_s/m_s 0.5-20 on a log
 scale, d 0-2, b_t/m_t and c_t/m_t 0.2-2 on a log scale), the ``mems``
 sensors (sensor seed 1000 + draw), a test plan from
-:func:`scanvib.testplan.make_plan` built from a rough (±20 %) guess of the
-drive, played open loop with :func:`scanvib.openloop.play` (the simulator)
-and identified with :func:`scanvib.identify.identify`. For every parameter
+:func:`scanvib.identify.testplan.make_plan` built from a rough (±20 %) guess of the
+drive, played open loop with :func:`scanvib.sim.openloop.play` (the simulator)
+and identified with :func:`scanvib.identify.pipeline.identify`. For every parameter
 it counts the draws whose 95 % interval holds the truth, and prints the
 coverage with its 95 % Clopper-Pearson interval and the median relative
 half-width of the intervals (relative to max(d, 0.1 m/s²) for d, whose
@@ -15,7 +15,7 @@ not hidden.
 
 Usage: ``python bench/identify_coverage.py [--draws 50] [--seed 2024]
 [--duration 20] [--jobs 2] [--out results.jsonl]``; a plan shorter than
-:func:`scanvib.testplan.shortest_duration` allows for a draw is lengthened to it.
+:func:`scanvib.identify.testplan.shortest_duration` allows for a draw is lengthened to it.
 """
 
 from __future__ import annotations
@@ -51,11 +51,11 @@ def draws(n: int, seed: int) -> list[tuple[dict[str, float], tuple[float, float]
 
 def one_draw(args: tuple[int, dict[str, float], tuple[float, float], float, int]) -> dict[str, Any]:
     """Simulate and identify one draw; returns truth, estimates and half-widths."""
-    from scanvib.identify import identify
-    from scanvib.logs import log_from_samples
-    from scanvib.openloop import play
-    from scanvib.params import PRESETS
-    from scanvib.testplan import make_plan, shortest_duration
+    from scanvib.config.params import PRESETS
+    from scanvib.identify.logs import log_from_samples
+    from scanvib.identify.pipeline import identify
+    from scanvib.identify.testplan import make_plan, shortest_duration
+    from scanvib.sim.openloop import play
 
     index, plant, guess, duration, sensor_seed = args
     base = PRESETS["mems"]

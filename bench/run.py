@@ -34,13 +34,13 @@ from typing import Any
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from scanvib import __version__
-from scanvib.batch import RunTable, simulate_many
-from scanvib.files import write_json, write_text
-from scanvib.loop import COLUMNS, initial_state, pack
-from scanvib.loop import XS as XS_STATE
-from scanvib.params import PRESETS, Config
-from scanvib.simulate import _rhs_array, rk4_kernel, simulate
+from scanvib.config.params import PRESETS, Config
+from scanvib.io.files import write_json, write_text
+from scanvib.model.loop import COLUMNS, initial_state, pack
+from scanvib.model.loop import XS as XS_STATE
+from scanvib.sim.batch import RunTable, simulate_many
+from scanvib.sim.simulate import _rhs_array, rk4_kernel, simulate
+from scanvib.version import __version__
 
 HERE = Path(__file__).resolve().parent
 TARGET = 3e-5  # max |x̃_s error| / peak |x̃_s|
@@ -219,8 +219,8 @@ def bench_startup() -> dict[str, Any]:
         cmd = [*SCANVIB, "simulate"]
         compile_run, _ = _timed(cmd, env)
         cached_run, _ = _timed(cmd, env)
-        batch = [sys.executable, "-c", "from scanvib.batch import simulate_many as s; "
-                 "from scanvib.params import PRESETS as P; s([P['paper']])"]  # fmt: skip
+        batch = [sys.executable, "-c", "from scanvib.sim.batch import simulate_many as s; "
+                 "from scanvib.config.params import PRESETS as P; s([P['paper']])"]  # fmt: skip
         batch_compile, _ = _timed(batch, env)
         batch_cached, _ = _timed(batch, env)
         import_only, _ = _timed([sys.executable, "-c", "import scanvib.cli"], env)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 from hypothesis import settings
 
-from scanvib.params import PRESETS, Config
+from scanvib.config.params import PRESETS, Config
 
 # The first call of a numba function compiles it (or loads it from the cache),
 # which can exceed hypothesis' per-example deadline; timing is not under test.

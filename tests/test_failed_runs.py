@@ -1,10 +1,10 @@
-"""Runs that fail must fail: the pre-run rules of scanvib.simulate against long simulations.
+"""Runs that fail must fail: the pre-run rules of scanvib.sim.simulate against long simulations.
 
 Every verdict of a rule is checked against what the simulator does when the
 rule is switched off (``check_loop=False``): a run the rule fails or refuses
 grows without bound, a run it accepts stays bounded. The linear verdicts are
-checked against :mod:`scanvib.analysis` (the state-space model of
-:mod:`scanvib.linear`, written independently of the loop's right-hand side).
+checked against :mod:`scanvib.analysis.stability` (the state-space model of
+:mod:`scanvib.model.linear`, written independently of the loop's right-hand side).
 """
 
 from __future__ import annotations
@@ -19,9 +19,11 @@ from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 from scipy.linalg import expm
 
-from scanvib.analysis import closed_loop_poles, max_real_part
-from scanvib.baselines import pi_design
-from scanvib.batch import simulate_many
+from scanvib.analysis.stability import closed_loop_poles, max_real_part
+from scanvib.config.params import PRESETS, Config
+from scanvib.discrete.baselines import pi_design
+from scanvib.discrete.sample_rate import check_sample_rate
+from scanvib.discrete.sampled import design_from_config
 from scanvib.errors import (
     DIVERGED,
     OK,
@@ -35,16 +37,14 @@ from scanvib.errors import (
     RunRefusedError,
     SimulationError,
 )
-from scanvib.export_c import export_c
-from scanvib.hybrid import run_design, simulate_sampled
-from scanvib.linear import closed_loop_model
-from scanvib.loop import pack
-from scanvib.params import PRESETS, Config
-from scanvib.preflight import loop_poles, preflight, rk4_gain, screen_run
-from scanvib.sample_rate import check_sample_rate
-from scanvib.sampled import design_from_config
-from scanvib.scan import speed_command
-from scanvib.simulate import simulate
+from scanvib.export.c import export_c
+from scanvib.model.linear import closed_loop_model
+from scanvib.model.loop import pack
+from scanvib.rig.scan import speed_command
+from scanvib.sim.batch import simulate_many
+from scanvib.sim.hybrid import run_design, simulate_sampled
+from scanvib.sim.preflight import loop_poles, preflight, rk4_gain, screen_run
+from scanvib.sim.simulate import simulate
 
 PAPER = PRESETS["paper"]
 

@@ -13,8 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from scanvib.params import Config
-from scanvib.simulate import simulate
+from scanvib.config.params import Config
+from scanvib.sim.simulate import simulate
 
 DATA = Path(__file__).parent / "data"
 RUNS = {

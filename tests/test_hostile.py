@@ -1155,7 +1155,7 @@ def test_testplan_sidecar_records_the_plan_that_was_written(cli: Cli) -> None:
 
 # Every field whose effect depends on a switch, with a base where the switch is off and the
 # switch the message must name. Derived from the parameter docs (README, params docstrings),
-# not from scanvib.effect.
+# not from scanvib.config.effect.
 SWITCHED: list[tuple[str, str, tuple[str, ...], str]] = [
     *[(f"sensors.{k}", v, SAMPLED, "sensors.enabled") for k, v in (
         ("drive_acc_noise", "0.01"), ("head_acc_noise", "0.01"), ("drive_acc_bias", "0.1"),
@@ -1514,7 +1514,7 @@ def test_a_second_sweep_on_a_locked_out_is_refused(cli: Cli) -> None:
 def test_a_resumed_sweep_reports_the_rows_it_wrote(
     cli: Cli, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import scanvib.sweep as sweep
+    import scanvib.tuning.sweep as sweep
 
     argv = ("sweep", *SHORT, "--grid", "controller.beta=10:160:7", "--chunk-size", "2",
             "--out", "s.csv")  # fmt: skip

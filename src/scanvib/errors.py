@@ -26,7 +26,7 @@ class OutputError(ScanvibError):
     """An output path cannot be written."""
 
 
-#: Reason codes of a failed run (``scanvib.batch.BatchResult.reason``); 0: the run finished.
+#: Reason codes of a failed run (``scanvib.sim.batch.BatchResult.reason``); 0: the run finished.
 OK, DIVERGED, UNSTABLE, RUNAWAY, STEP, SAMPLE_RATE, SAMPLED_UNSTABLE = range(7)
 #: Short name of each reason code.
 REASON_NAMES = ("", "diverged", "unstable", "runaway", "step", "sample_rate", "sampled_unstable")

@@ -11,10 +11,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from scanvib.files import write_csv
-from scanvib.loop import COLUMNS as ALL
-from scanvib.params import PRESETS
-from scanvib.simulate import simulate
+from scanvib.config.params import PRESETS
+from scanvib.io.files import write_csv
+from scanvib.model.loop import COLUMNS as ALL
+from scanvib.sim.simulate import simulate
 
 HERE = Path(__file__).parent
 COLUMNS = ("t", "drive_vel", "rel_pos", "rel_acc", "u", "err_vel")

@@ -4,8 +4,8 @@ Every command takes the same parameter flags (see :func:`add_parameter_flags`)
 and goes through the same three steps before any work starts: the
 configuration is assembled and every setting the user made must take effect
 (:func:`config_from_args`); the inputs and all outputs are resolved together
-(:class:`scanvib.files.Outputs`), so no output can overwrite an input or
-another output; sizes are checked against the machine (:mod:`scanvib.budget`).
+(:class:`scanvib.io.files.Outputs`), so no output can overwrite an input or
+another output; sizes are checked against the machine (:mod:`scanvib.sim.budget`).
 
 Any :class:`~scanvib.errors.ScanvibError` becomes one line on stderr and exit
 status 2 (bad input) or 3 (a run that failed); there is never a traceback.
@@ -23,11 +23,11 @@ import sys
 import warnings
 from collections.abc import Sequence
 
-from .. import files
-from ..errors import ScanvibError
-from .common import FLAG_KEYS, add_parameter_flags, config_from_args
-from .parser import build_parser
-from .runs import cmd_simulate
+from scanvib.cli.common import FLAG_KEYS, add_parameter_flags, config_from_args
+from scanvib.cli.parser import build_parser
+from scanvib.cli.runs import cmd_simulate
+from scanvib.errors import ScanvibError
+from scanvib.io import files
 
 __all__ = ["EXIT_INTERNAL", "EXIT_PIPE", "FLAG_KEYS", "add_parameter_flags", "build_parser",
            "config_from_args", "main"]  # fmt: skip

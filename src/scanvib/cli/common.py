@@ -3,7 +3,7 @@
 Each command goes through the same steps before any work starts: the
 configuration is assembled and every setting the user made must take effect
 (:func:`config_from_args`); the inputs and all outputs are resolved together
-(:func:`outputs_for`, :class:`scanvib.files.Outputs`), so no output can
+(:func:`outputs_for`, :class:`scanvib.io.files.Outputs`), so no output can
 overwrite an input or another output.
 """
 
@@ -15,10 +15,10 @@ import sys
 from collections.abc import Callable, Collection, Iterable, Mapping
 from typing import Any, NoReturn
 
-from ..config import Assembled, assemble
-from ..effect import check_settings
-from ..files import Outputs, json_safe
-from ..params import Config
+from scanvib.config.effect import check_settings
+from scanvib.config.params import Config
+from scanvib.config.sources import Assembled, assemble
+from scanvib.io.files import Outputs, json_safe
 
 __all__ = [
     "FLAG_KEYS",
@@ -111,7 +111,7 @@ def config_from_args(
     """Build the configuration from parsed parameter flags; refuse settings that take no effect.
 
     ``fixed`` are keys the command sets itself; ``runs(config)`` lists the
-    configurations a study runs on it (see :func:`scanvib.effect.check_settings`).
+    configurations a study runs on it (see :func:`scanvib.config.effect.check_settings`).
     """
     built = assembled_from_args(args, defaults)
     check_settings(built.config, built.explicit, fixed=fixed, fixed_why=fixed_why,

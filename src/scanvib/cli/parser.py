@@ -6,9 +6,9 @@ import argparse
 from collections.abc import Callable
 from typing import Any
 
-from .. import __version__
-from . import rig, runs, studies
-from .common import Parser, add_parameter_flags
+from scanvib.cli import rig, runs, studies
+from scanvib.cli.common import Parser, add_parameter_flags
+from scanvib.version import __version__
 
 __all__ = ["build_parser"]
 
@@ -146,13 +146,15 @@ def build_parser() -> argparse.ArgumentParser:
         "--acc-max", type=float, default=1.0, metavar="A", help="chirp/PRBS drive acc. [m/s²]"
     )
     p = command("identify", rig.cmd_identify, "fit the plant to rig logs; write a params TOML")
-    p.add_argument("logs", nargs="+", metavar="LOG.csv", help="rig logs (scanvib.logs format)")
+    p.add_argument(
+        "logs", nargs="+", metavar="LOG.csv", help="rig logs (scanvib.identify.logs format)"
+    )
     p.add_argument("--out", required=True, metavar="FILE.toml", help="config with the plant")
     p.add_argument("--report", metavar="DIR", help="also write report.md, figures, JSON")
     p.add_argument("--columns", action="append", default=[], metavar="NAME=CSVNAME",
                    help="map a column, e.g. head_acc=accel_x (repeatable)")  # fmt: skip
     p = command("replay", rig.cmd_replay, "run the sampled controller on a log, open loop")
-    p.add_argument("log", metavar="LOG.csv", help="rig log (scanvib.logs format)")
+    p.add_argument("log", metavar="LOG.csv", help="rig log (scanvib.identify.logs format)")
     p.add_argument("--out", required=True, metavar="FILE.csv", help="u, w, error signals")
     p.add_argument(
         "--offsets", metavar="DRIVE,HEAD",

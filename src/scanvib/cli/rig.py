@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 import time
 
-from ..effect import check_settings
-from ..errors import ParameterError
-from .common import assembled_from_args, config_from_args, json_line, outputs_for, warn
+from scanvib.cli.common import assembled_from_args, config_from_args, json_line, outputs_for, warn
+from scanvib.config.effect import check_settings
+from scanvib.errors import ParameterError
 
 __all__ = ["cmd_identify", "cmd_replay", "cmd_testplan", "parse_offsets"]
 
@@ -15,8 +15,8 @@ __all__ = ["cmd_identify", "cmd_replay", "cmd_testplan", "parse_offsets"]
 def cmd_testplan(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from ..files import provenance, sidecar_path, write_csv, write_json
-    from ..testplan import make_plan, parse_band
+    from scanvib.identify.testplan import make_plan, parse_band
+    from scanvib.io.files import provenance, sidecar_path, write_csv, write_json
 
     built = assembled_from_args(args)
     check_settings(built.config, built.explicit)
@@ -44,10 +44,10 @@ def cmd_testplan(args: argparse.Namespace) -> int:
 
 
 def cmd_identify(args: argparse.Namespace) -> int:
-    from ..files import prepare_dir, write_text
-    from ..identify import identify
-    from ..identify_report import params_toml, write_report
-    from ..logs import parse_columns, read_log
+    from scanvib.identify.logs import parse_columns, read_log
+    from scanvib.identify.pipeline import identify
+    from scanvib.identify.report import params_toml, write_report
+    from scanvib.io.files import prepare_dir, write_text
 
     config = config_from_args(args)
     columns = parse_columns(args.columns)
@@ -75,9 +75,9 @@ def cmd_identify(args: argparse.Namespace) -> int:
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
-    from ..files import provenance, sidecar_path, write_csv, write_json
-    from ..logs import parse_columns, read_log
-    from ..replay import REPLAY_COLUMNS, replay
+    from scanvib.identify.logs import parse_columns, read_log
+    from scanvib.identify.replay import REPLAY_COLUMNS, replay
+    from scanvib.io.files import provenance, sidecar_path, write_csv, write_json
 
     config = config_from_args(args)
     columns = parse_columns(args.columns)

@@ -8,10 +8,10 @@ import sys
 import time
 from pathlib import Path
 
-from ..config import to_toml
-from ..effect import check_settings
-from ..errors import ConfigError
-from .common import assembled_from_args, config_from_args, json_line, outputs_for, warn
+from scanvib.cli.common import assembled_from_args, config_from_args, json_line, outputs_for, warn
+from scanvib.config.effect import check_settings
+from scanvib.config.sources import to_toml
+from scanvib.errors import ConfigError
 
 __all__ = ["cmd_analyze", "cmd_config", "cmd_paper", "cmd_simulate", "cmd_sweep", "cmd_tune"]
 
@@ -22,8 +22,8 @@ def cmd_config(args: argparse.Namespace) -> int:
 
 
 def cmd_paper(args: argparse.Namespace) -> int:
-    from ..files import prepare_dir
-    from ..paper import STUDY_SETS, check_study, run_study, write_study
+    from scanvib.io.files import prepare_dir
+    from scanvib.studies.paper import STUDY_SETS, check_study, run_study, write_study
 
     config = config_from_args(
         args, fixed=STUDY_SETS, fixed_why="the paper study sets it for each of its runs"
@@ -41,10 +41,10 @@ def cmd_paper(args: argparse.Namespace) -> int:
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
-    from ..analysis_report import build_analysis, write_outputs
-    from ..files import prepare_dir, provenance, write_json
-    from ..stability_map import DEFAULT_GRIDS, parse_grid
-    from ..theorem1 import DEFAULT_BETA_RANGE, parse_beta_range, parse_weight
+    from scanvib.analysis.maps import DEFAULT_GRIDS, parse_grid
+    from scanvib.analysis.report import build_analysis, write_outputs
+    from scanvib.analysis.theorem1 import DEFAULT_BETA_RANGE, parse_beta_range, parse_weight
+    from scanvib.io.files import prepare_dir, provenance, write_json
 
     # Validate every input before touching the file system.
     config = config_from_args(args)
@@ -98,8 +98,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from ..sweep import run_sweep
-    from ..sweep_lock import lock_path, parts_dir
+    from scanvib.tuning.lock import lock_path, parts_dir
+    from scanvib.tuning.sweep import run_sweep
 
     built = assembled_from_args(args)
     check_settings(built.config, built.explicit)  # the swept keys are checked by run_sweep
@@ -132,7 +132,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
-    from ..tune import STUDY_SETS, run_tune
+    from scanvib.tuning.tune import STUDY_SETS, run_tune
 
     config = config_from_args(args, fixed=STUDY_SETS, fixed_why="tune searches it")
     outputs = outputs_for(args, config)
@@ -171,12 +171,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     """``simulate``, also with ``--log``, ``--input`` or ``--controller open-loop`` (issue 7)."""
     import numpy as np
 
-    from ..files import provenance, sidecar_path, write_csv, write_json
-    from ..logs import log_from_samples, read_input, write_log
-    from ..loop import COLUMNS
-    from ..metrics import compute_metrics
-    from ..openloop import input_config, play
-    from ..simulate import simulate
+    from scanvib.identify.logs import log_from_samples, read_input, write_log
+    from scanvib.io.files import provenance, sidecar_path, write_csv, write_json
+    from scanvib.model.loop import COLUMNS
+    from scanvib.sim.metrics import compute_metrics
+    from scanvib.sim.openloop import input_config, play
+    from scanvib.sim.simulate import simulate
 
     open_loop = args.controller == "open-loop"
     if open_loop != (args.input is not None):

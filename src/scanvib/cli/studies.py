@@ -6,13 +6,14 @@ import argparse
 import sys
 import time
 
-from .common import config_from_args, outputs_for
+from scanvib.cli.common import config_from_args, outputs_for
 
 __all__ = ["cmd_compare", "cmd_experiment", "cmd_export_c", "cmd_robustness"]
 
 
 def cmd_experiment(args: argparse.Namespace) -> int:
-    from ..experiment import (
+    from scanvib.io.files import prepare_dir
+    from scanvib.studies.experiment import (
         EXPERIMENT_DEFAULTS,
         PAIRS,
         STUDY_SETS,
@@ -20,7 +21,6 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         run_experiment,
         write_experiment,
     )
-    from ..files import prepare_dir
 
     config = config_from_args(
         args, EXPERIMENT_DEFAULTS, STUDY_SETS, "the experiment sets it for each of its runs"
@@ -40,8 +40,8 @@ def cmd_experiment(args: argparse.Namespace) -> int:
 
 
 def cmd_robustness(args: argparse.Namespace) -> int:
-    from ..files import prepare_dir
-    from ..robustness import (
+    from scanvib.io.files import prepare_dir
+    from scanvib.studies.robustness import (
         ROBUSTNESS_DEFAULTS,
         STUDY_SETS,
         check_options,
@@ -74,9 +74,9 @@ def cmd_robustness(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from ..compare import STUDY_SETS, run_compare, select, study_configs
-    from ..compare_report import recommended, write_compare
-    from ..files import prepare_dir
+    from scanvib.io.files import prepare_dir
+    from scanvib.studies.compare import STUDY_SETS, run_compare, select, study_configs
+    from scanvib.studies.compare_report import recommended, write_compare
 
     config = config_from_args(
         args,
@@ -104,7 +104,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def cmd_export_c(args: argparse.Namespace) -> int:
-    from ..export_c import export_c
+    from scanvib.export.c import export_c
 
     config = config_from_args(args)
     outputs_for(args, config).folder("--out", args.out)

@@ -1,0 +1,514 @@
+"""Parameters: frozen, self-validating dataclasses in SI units.
+
+The model appears only through the mass-normalised ratios of Table 2 of the
+paper, so the plant parameters are those ratios. Every field carries its unit
+and allowed range in its metadata (see :mod:`scanvib.config.validation`); validation
+happens on construction and raises :class:`~scanvib.errors.ParameterError`
+with a one-line message that names the field, the value and the allowed range.
+
+The configuration file (TOML) has one section per dataclass; the keys are the
+field names below.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import MISSING, dataclass, field, fields, replace
+from typing import Any
+
+from scanvib.config.validation import MATCHED, Validated, choice, flag, integer, num
+from scanvib.config.validation import coerce_value as coerce_value  # re-export
+from scanvib.errors import ParameterError
+
+
+@dataclass(frozen=True)
+class PlantParams(Validated):
+    """Plant of Eqs. (1)-(3): drive unit, elastic strip and dead zone.
+
+    Attributes
+    ----------
+    bt_mt : float
+        Motor gain over drive mass, b_t/m_t, in m/s² per unit input.
+    ct_mt : float
+        Drive viscous damping over drive mass, c_t/m_t, in 1/s.
+    ks_ms : float
+        Strip stiffness over head mass, k_s/m_s, in 1/s² (rad²/s²).
+    cs_ms : float
+        Strip damping over head mass, c_s/m_s, in 1/s.
+    d : float
+        Dead-zone half width on the head acceleration (contact friction), in m/s².
+    linear : bool
+        Use the linearised model f = g (Eqs. 4-5); overrides ``friction``.
+    friction : {'deadzone', 'coulomb', 'viscous_coulomb'}
+        Contact friction law on the head. ``deadzone`` is the paper's Eq. (3)
+        with half width ``d``. ``coulomb`` is stick-slip against the plate
+        (Karnopp): sticking while the head's absolute speed is below
+        ``stick_velocity`` and the spring force is below ``friction_static``,
+        else a kinetic force ``friction_coulomb`` opposing the motion.
+        ``viscous_coulomb`` adds ``friction_viscous`` times the head speed.
+    friction_static, friction_coulomb : float
+        Break-away and kinetic friction over head mass, in m/s².
+    friction_viscous : float
+        Viscous friction over head mass, in 1/s.
+    stick_velocity : float
+        Karnopp stick band on the head's absolute speed, in m/s.
+    """
+
+    SECTION = "plant"
+    bt_mt: float = num(0.55, "m/s^2 per unit u", gt=0.0, doc="b_t/m_t, motor gain / drive mass")
+    ct_mt: float = num(0.55, "1/s", ge=0.0, doc="c_t/m_t, drive damping / drive mass")
+    ks_ms: float = num(2518.0, "1/s^2", gt=0.0, doc="k_s/m_s, strip stiffness / head mass")
+    cs_ms: float = num(1.88, "1/s", ge=0.0, doc="c_s/m_s, strip damping / head mass")
+    d: float = num(0.9, "m/s^2", ge=0.0, doc="dead-zone half width (contact friction)")
+    linear: bool = flag(False, "use the linearised plant f = g (no friction)")
+    friction: str = choice(
+        "deadzone", ("deadzone", "coulomb", "viscous_coulomb"), "contact friction law"
+    )
+    friction_static: float = num(0.9, "m/s^2", ge=0.0, doc="break-away friction / head mass")
+    friction_coulomb: float = num(0.7, "m/s^2", ge=0.0, doc="kinetic friction / head mass")
+    friction_viscous: float = num(0.0, "1/s", ge=0.0, doc="viscous friction / head mass")
+    stick_velocity: float = num(1e-4, "m/s", gt=0.0, doc="Karnopp stick band on head speed")
+
+
+@dataclass(frozen=True)
+class ControllerParams(Validated):
+    """Oscillation-suppression controller, Eqs. (9)-(12) and (17).
+
+    Attributes
+    ----------
+    kind : {'paper', 'passive'}
+        ``paper``: the dynamic output feedback of Eq. (17). ``passive``: a
+        constant motor input.
+    alpha : float
+        Virtual damping gain α of Eq. (6), in 1/s.
+    beta : float
+        Controller gain β of Eq. (17), in 1/s.
+    T : float
+        Time constant of the relative-velocity estimator of Eq. (11), in s.
+    feedforward : bool
+        Add u_ff = (m_t/b_t)(v̇_td + (c_t/m_t) v_td), which removes the
+        steady-state speed error of Eq. (17) (beyond the paper; off by default).
+    passive_input : float or None
+        Constant input of the passive run; ``None`` (TOML ``"matched"``) means
+        velocity-matched, u = (c_t/b_t) V_d.
+    sample_rate : float
+        Controller sample rate f_s, in Hz; 0 means continuous (Eq. 17 as an ODE).
+    delay : bool
+        With a sample rate, apply each output one sample late (computation delay).
+    spike_threshold : float
+        Sensor-fault detection: an accelerometer reading that jumps more than
+        this from the last good one is a fault, in m/s² (inf: off).
+    stuck_samples : int
+        An accelerometer reading repeated exactly this many samples is stuck
+        (0: off; leave off with ideal sensors, whose readings can repeat).
+    recover_samples : int
+        Healthy samples in a row that end the fault fallback.
+    offset_tracking : float
+        Sampled controller, beyond the paper: time constant τ_b of a slow
+        tracker of the offset of the measured relative acceleration, which the
+        estimator subtracts (a high-pass τ_b s/(τ_b s + 1) ahead of Eq. 11),
+        in s; 0 is off. Through the estimator's DC gain αT² an offset δ in
+        x̃̈_s shifts the drive speed by αT²δ; the tracker removes that.
+    """
+
+    SECTION = "controller"
+    kind: str = choice("paper", ("paper", "passive"), "paper = Eq. (17), passive = constant u")
+    alpha: float = num(60.0, "1/s", ge=0.0, doc="α, virtual damping gain (Eq. 6)")
+    beta: float = num(160.0, "1/s", gt=0.0, doc="β, controller gain (Eq. 17)")
+    T: float = num(0.1, "s", gt=0.0, doc="T, estimator time constant (Eq. 11)")
+    feedforward: bool = flag(False, "add the speed feed-forward u_ff (beyond the paper)")
+    passive_input: float | None = field(
+        default=None,
+        metadata={
+            "kind": "optional_float",
+            "unit": "input units",
+            "doc": "constant u of the passive run; 'matched' = (c_t/b_t) V_d",
+        },
+    )
+    sample_rate: float = num(0.0, "Hz", ge=0.0, doc="controller sample rate; 0 = continuous")
+    delay: bool = flag(False, "one sample of computation delay (sampled controller)")
+    spike_threshold: float = num(
+        math.inf, "m/s^2", gt=0.0, inf=True, doc="accelerometer jump that flags a fault"
+    )
+    stuck_samples: int = integer(0, "samples", ge=0, doc="repeats that flag a stuck sensor; 0 off")
+    recover_samples: int = integer(10, "samples", ge=1, doc="healthy samples that end a fault")
+    offset_tracking: float = num(
+        0.0, "s", ge=0.0, doc="time constant of the x̃̈_s offset tracker; 0 = off"
+    )
+
+    def to_dict(self) -> dict[str, Any]:
+        out = super().to_dict()
+        if out["passive_input"] is None:
+            out["passive_input"] = MATCHED
+        return out
+
+
+@dataclass(frozen=True)
+class ReferenceParams(Validated):
+    """Second-order speed reference of Eq. (10).
+
+    Attributes
+    ----------
+    omega : float
+        Natural frequency ω of the reference filter, in rad/s.
+    xi : float
+        Damping ratio ξ of the reference filter (dimensionless, any ξ > 0).
+    speed : float
+        Final scanning speed V_d, in m/s (a step at t = 0).
+    """
+
+    SECTION = "reference"
+    omega: float = num(11.0, "rad/s", gt=0.0, doc="ω, reference natural frequency")
+    xi: float = num(1.0, "1", gt=0.0, doc="ξ, reference damping ratio")
+    speed: float = num(0.05, "m/s", gt=0.0, doc="V_d, final scanning speed")
+
+
+@dataclass(frozen=True)
+class SimulationParams(Validated):
+    """Time grid, solver and scan window.
+
+    Attributes
+    ----------
+    duration : float
+        Simulated time, in s.
+    dt : float
+        Fixed step of the compiled RK4 kernel, and the output sample interval
+        times ``save_every``, in s.
+    solver : {'rk4', 'reference'}
+        ``rk4``: compiled fixed-step kernel. ``reference``: SciPy ``solve_ivp``
+        (DOP853) at ``reference_rtol``, for cross-checks.
+    window_start : float
+        Start of the scan window over which vibration metrics are taken, in s.
+    save_every : int
+        Keep every n-th step in the output (n ≥ 1).
+    reference_rtol : float
+        Relative tolerance of the reference solver.
+    divergence_bound : float
+        A run stops with an error when any state exceeds this magnitude.
+    """
+
+    SECTION = "simulation"
+    duration: float = num(3.0, "s", gt=0.0, doc="simulated time")
+    dt: float = num(1.0e-4, "s", gt=0.0, doc="fixed step of the rk4 kernel")
+    solver: str = choice("rk4", ("rk4", "reference"), "rk4 = compiled kernel, reference = DOP853")
+    window_start: float = num(1.0, "s", ge=0.0, doc="start of the scan window for metrics")
+    save_every: int = integer(1, "steps", ge=1, doc="output every n-th step")
+    reference_rtol: float = num(1e-10, "1", gt=0.0, le=1e-3, doc="rtol of the reference solver")
+    divergence_bound: float = num(1e6, "SI", gt=0.0, doc="|state| bound that flags divergence")
+
+    def _check(self) -> None:
+        if self.dt > self.duration:
+            raise ParameterError(
+                f"simulation.dt = {self.dt!r} is out of range; "
+                f"allowed: <= simulation.duration = {self.duration!r}"
+            )
+        if self.window_start >= self.duration:
+            raise ParameterError(
+                f"simulation.duration = {self.duration:g} s leaves no scan window: the metrics "
+                f"window starts at simulation.window_start = {self.window_start:g} s; allowed: "
+                f"simulation.duration > {self.window_start:g} s, or a simulation.window_start "
+                f"below {self.duration:g} s"
+            )
+
+    @property
+    def n_steps(self) -> int:
+        """Number of fixed steps, ``round(duration / dt)``; the run ends at ``n_steps * dt``."""
+        return max(1, round(self.duration / self.dt))
+
+
+@dataclass(frozen=True)
+class ActuatorParams(Validated):
+    """Motor input limits of the sampled controller.
+
+    Attributes
+    ----------
+    u_max : float
+        Saturation |u| ≤ u_max, in input units (``inf``: none).
+    rate_max : float
+        Rate limit |du/dt| ≤ rate_max, in input units per s (``inf``: none).
+    anti_windup : bool
+        Keep the controller state u_c consistent with the limited output
+        (back-calculation); off shows the windup.
+    """
+
+    SECTION = "actuator"
+    u_max: float = num(math.inf, "input units", gt=0.0, inf=True, doc="input saturation")
+    rate_max: float = num(math.inf, "input units/s", gt=0.0, inf=True, doc="input rate limit")
+    anti_windup: bool = flag(True, "back-calculation anti-windup on the controller state")
+
+
+@dataclass(frozen=True)
+class SensorParams(Validated):
+    """The two accelerometers and the encoder (used by the sampled controller).
+
+    With ``enabled = false`` the controller sees the true signals. Otherwise
+    each accelerometer reading is (1 + scale)·a + bias + noise, clipped to
+    ±range and rounded to a multiple of lsb, sampled at its own rate and held
+    (``rate = 0``: every controller sample). The relative acceleration is
+    head reading − drive reading, as on the rig. White noise of density σ_d
+    (m/s²/√Hz) sampled at f has standard deviation σ_d·√(f/2).
+
+    Attributes
+    ----------
+    enabled : bool
+        Model the sensors (else ideal measurements).
+    drive_acc_noise, head_acc_noise : float
+        Noise density, m/s²/√Hz.
+    drive_acc_bias, head_acc_bias : float
+        Zero-g offset, m/s².
+    drive_acc_scale, head_acc_scale : float
+        Scale-factor error, as a fraction (0.03 = +3%).
+    drive_acc_lsb, head_acc_lsb : float
+        Quantization step, m/s² (0: none).
+    drive_acc_range, head_acc_range : float
+        Full-scale range ±, m/s² (inf: none).
+    drive_acc_rate, head_acc_rate : float
+        Sample rate, Hz (0: the controller's).
+    encoder_resolution : float
+        Velocity quantization of the encoder, m/s (0: none).
+    seed : int
+        Seed of the noise.
+    calibrate_bias : bool
+        Estimate and remove the accelerometer offsets at standstill first.
+    calibration_time : float
+        Length of the standstill calibration, s.
+    """
+
+    SECTION = "sensors"
+    enabled: bool = flag(False, "model the sensors (false: ideal measurements)")
+    drive_acc_noise: float = num(0.0, "m/s^2/sqrt(Hz)", ge=0.0, doc="noise density")
+    head_acc_noise: float = num(0.0, "m/s^2/sqrt(Hz)", ge=0.0, doc="noise density")
+    drive_acc_bias: float = num(0.0, "m/s^2", doc="zero-g offset")
+    head_acc_bias: float = num(0.0, "m/s^2", doc="zero-g offset")
+    drive_acc_scale: float = num(0.0, "1", gt=-1.0, doc="scale-factor error")
+    head_acc_scale: float = num(0.0, "1", gt=-1.0, doc="scale-factor error")
+    drive_acc_lsb: float = num(0.0, "m/s^2", ge=0.0, doc="quantization step")
+    head_acc_lsb: float = num(0.0, "m/s^2", ge=0.0, doc="quantization step")
+    drive_acc_range: float = num(math.inf, "m/s^2", gt=0.0, inf=True, doc="full scale ±")
+    head_acc_range: float = num(math.inf, "m/s^2", gt=0.0, inf=True, doc="full scale ±")
+    drive_acc_rate: float = num(0.0, "Hz", ge=0.0, doc="sample rate; 0 = controller's")
+    head_acc_rate: float = num(0.0, "Hz", ge=0.0, doc="sample rate; 0 = controller's")
+    encoder_resolution: float = num(0.0, "m/s", ge=0.0, doc="velocity quantization")
+    seed: int = integer(0, "1", ge=0, doc="noise seed")
+    calibrate_bias: bool = flag(True, "standstill offset calibration before the scan")
+    calibration_time: float = num(0.5, "s", ge=0.0, doc="standstill calibration length")
+
+
+@dataclass(frozen=True)
+class SurfaceParams(Validated):
+    """The plate's height profile h(x) and the contact that turns it into a force.
+
+    Contact model: the head is pressed on the plate with a normal load N; on
+    a slope h'(x) the contact normal tilts, so the plate pushes the head
+    along the scan axis with -N·h'(x). Per head mass this is the disturbance
+    acceleration a_d = -(N/m_s)·h'(x_s) at the head's absolute position
+    x_s = x_t + x̃_s, added to f in Eq. (2).
+
+    Attributes
+    ----------
+    profile : {'none', 'sine', 'random', 'bumps', 'file'}
+        Kind of profile.
+    normal_load : float
+        N/m_s, normal load over head mass, m/s².
+    amplitude, wavelength : float
+        ``sine``: h = amplitude·sin(2πx/wavelength), m.
+    rms, correlation_length : float
+        ``random``: Gaussian profile with this RMS height and a Gaussian
+        autocorrelation of this length, m (seeded).
+    bump_height, bump_width, bump_spacing : float
+        ``bumps``: raised-cosine weld seams of this height and width every
+        ``bump_spacing``, m.
+    step_height : float
+        ``bumps``: a smoothed step of this height at each seam's centre, m.
+    length : float
+        Length of plate the profile covers, m.
+    file : str
+        ``file``: CSV with header ``x,h`` in metres, sorted by x.
+    seed : int
+        Seed of the ``random`` profile.
+    """
+
+    SECTION = "surface"
+    profile: str = choice("none", ("none", "sine", "random", "bumps", "file"), "height profile")
+    normal_load: float = num(9.81, "m/s^2", ge=0.0, doc="normal load / head mass")
+    amplitude: float = num(20e-6, "m", ge=0.0, doc="sine amplitude")
+    wavelength: float = num(5e-3, "m", gt=0.0, doc="sine wavelength")
+    rms: float = num(10e-6, "m", ge=0.0, doc="random profile RMS height")
+    correlation_length: float = num(2e-3, "m", gt=0.0, doc="random profile correlation length")
+    bump_height: float = num(50e-6, "m", ge=0.0, doc="weld-seam height")
+    bump_width: float = num(4e-3, "m", gt=0.0, doc="weld-seam width")
+    bump_spacing: float = num(40e-3, "m", gt=0.0, doc="weld-seam spacing")
+    step_height: float = num(0.0, "m", doc="step at each seam")
+    length: float = num(1.0, "m", gt=0.0, doc="plate length covered by the profile")
+    file: str = field(default="", metadata={"kind": "text", "doc": "CSV x,h (m) for 'file'"})
+    seed: int = integer(0, "1", ge=0, doc="seed of the random profile")
+
+
+@dataclass(frozen=True)
+class ScanParams(Validated):
+    """The motion: one speed step (the paper) or a raster scan job.
+
+    A raster line is a forward pass of ``line_length`` at V_d, a dwell (the
+    step-over happens on the other axis), a return pass at ``return_speed``
+    and a dwell, repeated ``lines`` times. The speed command steps between
+    these values and the reference filter of Eq. (10) smooths each step.
+
+    Attributes
+    ----------
+    pattern : {'step', 'raster'}
+        ``step``: the paper's constant V_d. ``raster``: the scan job.
+    lines : int
+        Number of raster lines.
+    line_length : float
+        Length of each pass, m.
+    dwell : float
+        Pause at each end (step-over), s.
+    return_speed : float
+        Speed of the return pass, m/s (0: same as V_d).
+    """
+
+    SECTION = "scan"
+    pattern: str = choice("step", ("step", "raster"), "motion pattern")
+    lines: int = integer(3, "1", ge=1, doc="raster lines")
+    line_length: float = num(0.05, "m", gt=0.0, doc="pass length")
+    dwell: float = num(0.3, "s", ge=0.0, doc="pause at each end")
+    return_speed: float = num(0.0, "m/s", ge=0.0, doc="return speed; 0 = V_d")
+
+
+@dataclass(frozen=True)
+class FaultParams(Validated):
+    """An injected sensor fault, to test the controller's fallback.
+
+    Attributes
+    ----------
+    kind : {'none', 'dropout', 'nan', 'stuck', 'spike'}
+        ``dropout``: every other sample is missing (passed as NaN);
+        ``nan``: the sensor reads NaN; ``stuck``: the reading freezes at its
+        value at ``start``; ``spike``: one sample at ``start`` is off by
+        ``magnitude``.
+    signal : {'drive_acc', 'head_acc', 'drive_vel'}
+        Which measurement fails.
+    start, duration : float
+        When, and for how long, in s.
+    magnitude : float
+        Size of a spike, in the signal's unit.
+    """
+
+    SECTION = "faults"
+    kind: str = choice("none", ("none", "dropout", "nan", "stuck", "spike"), "injected fault")
+    signal: str = choice("head_acc", ("drive_acc", "head_acc", "drive_vel"), "failing signal")
+    start: float = num(1.5, "s", ge=0.0, doc="fault start")
+    duration: float = num(0.1, "s", ge=0.0, doc="fault length")
+    magnitude: float = num(50.0, "signal unit", doc="spike size")
+
+
+@dataclass(frozen=True)
+class Config:
+    """A complete scanvib configuration: one instance of each section."""
+
+    plant: PlantParams = field(default_factory=PlantParams)
+    controller: ControllerParams = field(default_factory=ControllerParams)
+    reference: ReferenceParams = field(default_factory=ReferenceParams)
+    simulation: SimulationParams = field(default_factory=SimulationParams)
+    actuator: ActuatorParams = field(default_factory=ActuatorParams)
+    sensors: SensorParams = field(default_factory=SensorParams)
+    surface: SurfaceParams = field(default_factory=SurfaceParams)
+    scan: ScanParams = field(default_factory=ScanParams)
+    faults: FaultParams = field(default_factory=FaultParams)
+
+    def __post_init__(self) -> None:
+        f, duration = self.faults, self.simulation.duration
+        if f.kind != "none" and f.start >= duration:
+            raise ParameterError(
+                f"faults.start = {f.start:g} s is out of range: the run ends at "
+                f"simulation.duration = {duration:g} s, so the fault would never act; "
+                f"allowed: faults.start < {duration:g} s"
+            )
+        if self.controller.sample_rate > 0:
+            return
+        rig = {
+            "sensors.enabled": self.sensors.enabled,
+            "surface.profile": self.surface.profile != "none",
+            "scan.pattern": self.scan.pattern != "step",
+            "faults.kind": self.faults.kind != "none",
+            "actuator.u_max": math.isfinite(self.actuator.u_max),
+            "actuator.rate_max": math.isfinite(self.actuator.rate_max),
+        }
+        for key, used in rig.items():
+            if used:
+                section, name = key.split(".")
+                value = getattr(getattr(self, section), name)
+                raise ParameterError(
+                    f"{key} = {value!r} needs a sampled controller; "
+                    "allowed: controller.sample_rate > 0 (e.g. 1000)"
+                )
+
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        """Nested dict ``{section: {key: value}}`` (TOML/JSON ready)."""
+        return {name: getattr(self, name).to_dict() for name in SECTIONS}
+
+    def with_values(self, section: str, **values: Any) -> Config:
+        """A copy with some keys of one section replaced (validated)."""
+        sub = getattr(self, section)
+        return replace(self, **{section: replace(sub, **values)})
+
+    @property
+    def passive_input(self) -> float:
+        """The constant input of a passive run, in input units."""
+        c, p, r = self.controller, self.plant, self.reference
+        return c.passive_input if c.passive_input is not None else p.ct_mt / p.bt_mt * r.speed
+
+
+#: Section name → dataclass, in TOML order.
+SECTIONS: dict[str, type[Validated]] = {
+    "plant": PlantParams,
+    "controller": ControllerParams,
+    "reference": ReferenceParams,
+    "simulation": SimulationParams,
+    "actuator": ActuatorParams,
+    "sensors": SensorParams,
+    "surface": SurfaceParams,
+    "scan": ScanParams,
+    "faults": FaultParams,
+}
+
+
+def section_fields(section: str) -> dict[str, dict[str, Any]]:
+    """Field name → metadata for one section (with its default under ``default``)."""
+    out = {}
+    for f in fields(SECTIONS[section]):  # type: ignore[arg-type]
+        meta = dict(f.metadata)
+        meta["default"] = None if f.default is MISSING else f.default
+        out[f.name] = meta
+    return out
+
+
+#: Low-cost MEMS accelerometers and a servo encoder (see docs/sensors.md for sources):
+#: an MPU-6050-class part at ±2 g, 16 bit, 400 µg/√Hz, ±50 mg zero-g offset,
+#: ±3 % sensitivity tolerance, 1 kHz output rate; a 17-bit encoder on a 5 mm lead.
+MEMS_SENSORS = SensorParams(
+    enabled=True,
+    drive_acc_noise=400e-6 * 9.80665,
+    head_acc_noise=400e-6 * 9.80665,
+    drive_acc_bias=0.050 * 9.80665,
+    head_acc_bias=-0.050 * 9.80665,
+    drive_acc_scale=0.03,
+    head_acc_scale=-0.03,
+    drive_acc_lsb=2 * 9.80665 / 32768,
+    head_acc_lsb=2 * 9.80665 / 32768,
+    drive_acc_range=2 * 9.80665,
+    head_acc_range=2 * 9.80665,
+    drive_acc_rate=1000.0,
+    head_acc_rate=1000.0,
+    encoder_resolution=5e-3 / 2**17 * 1000.0,
+)
+
+#: Named presets. ``paper`` is Table 2 with the design of Section 4 (β = 160);
+#: ``mems`` is the same design sampled at 1 kHz with the MEMS sensors above.
+PRESETS: dict[str, Config] = {
+    "paper": Config(),
+    "mems": Config(
+        controller=ControllerParams(sample_rate=1000.0, spike_threshold=10.0, stuck_samples=25),
+        sensors=MEMS_SENSORS,
+    ),
+}

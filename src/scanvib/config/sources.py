@@ -1,0 +1,297 @@
+"""Configuration sources: presets, TOML files and ``section.key=value`` overrides.
+
+Precedence, lowest first: preset → study defaults → ``--config`` file →
+named flags → ``--set`` overrides. Every source is checked for unknown
+sections and keys, every value is validated by the parameter dataclasses, and
+every setting the user made must take effect (:mod:`scanvib.config.effect`).
+:func:`assemble` is the one place where the layers are merged; it also
+records which keys the user set, so a command can refuse those it ignores.
+"""
+
+from __future__ import annotations
+
+import tomllib
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+from scanvib.config.params import PRESETS, SECTIONS, Config, section_fields
+from scanvib.config.validation import coerce_value
+from scanvib.errors import ConfigError
+
+__all__ = [
+    "MAX_CONFIG_BYTES",
+    "Assembled",
+    "apply",
+    "assemble",
+    "build",
+    "load_toml",
+    "parse_override",
+    "parse_value",
+    "preset",
+    "split_key",
+    "to_toml",
+]
+
+#: Largest configuration file read, in bytes (a real one is a few kB).
+MAX_CONFIG_BYTES = 1 << 20
+
+
+def preset(name: str) -> Config:
+    """A named preset configuration."""
+    try:
+        return PRESETS[name]
+    except KeyError:
+        allowed = ", ".join(sorted(PRESETS))
+        raise ConfigError(f"unknown preset {name!r}; allowed: {allowed}") from None
+
+
+def split_key(key: str) -> tuple[str, str]:
+    """``"controller.beta"`` → ``("controller", "beta")``, checked against the known keys."""
+    section, sep, name = key.partition(".")
+    if not sep:
+        raise ConfigError(f"override key {key!r} is invalid; allowed: section.key")
+    _check_key(section, name)
+    return section, name
+
+
+def _check_key(section: str, name: str) -> None:
+    if section not in SECTIONS:
+        allowed = ", ".join(SECTIONS)
+        raise ConfigError(f"unknown section [{section}]; allowed: {allowed}")
+    known = SECTIONS[section].__dataclass_fields__  # type: ignore[attr-defined]
+    if name not in known:
+        allowed = ", ".join(known)
+        raise ConfigError(f"unknown key {section}.{name}; allowed in [{section}]: {allowed}")
+
+
+def apply(base: Config, values: dict[str, dict[str, Any]]) -> Config:
+    """Apply nested ``{section: {key: value}}`` values on top of ``base``.
+
+    Raises
+    ------
+    ConfigError
+        For an unknown section or key.
+    ParameterError
+        For an invalid value.
+    """
+    for section, entries in values.items():
+        if section not in SECTIONS:
+            _check_key(section, "")
+        if not isinstance(entries, dict):
+            raise ConfigError(f"[{section}] must be a table of keys, got {entries!r}")
+        for name in entries:
+            _check_key(section, name)
+    # Build all sections before validating cross-field rules of each.
+    updated = {
+        section: replace(getattr(base, section), **values.get(section, {})) for section in SECTIONS
+    }
+    return Config(**updated)
+
+
+def load_toml(path: str | Path) -> dict[str, dict[str, Any]]:
+    """Read a configuration TOML file into nested dicts (not yet validated).
+
+    The file must be UTF-8 (a leading byte-order mark is accepted) and at most
+    :data:`MAX_CONFIG_BYTES`; it is read once, never executed.
+    """
+    path = Path(path)
+    name = str(path)
+    try:
+        if path.is_dir():
+            raise ConfigError(f"config file {name!r} is a folder; allowed: a TOML file")
+        with path.open("rb") as handle:
+            raw = handle.read(MAX_CONFIG_BYTES + 1)
+    except OSError as exc:
+        raise ConfigError(f"config file {name!r} cannot be read: {exc.strerror}") from None
+    if len(raw) > MAX_CONFIG_BYTES:
+        raise ConfigError(
+            f"config file {name!r} is larger than {MAX_CONFIG_BYTES} bytes; "
+            "allowed: a TOML configuration of at most 1 MiB"
+        )
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(
+            f"config file {name!r} is not UTF-8 text (byte {exc.start}); allowed: a UTF-8 TOML file"
+        ) from None
+    try:
+        return tomllib.loads(text.removeprefix("\ufeff"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"config file {name!r} is malformed TOML: {exc}") from None
+
+
+def parse_value(text: str) -> Any:
+    """Parse an override value as one TOML value, or take it as a bare string.
+
+    Raises
+    ------
+    ConfigError
+        If ``text`` holds a line break or another control character (it could
+        smuggle more keys into the TOML line).
+    """
+    bad = next((ch for ch in text if (ord(ch) < 0x20 and ch != "\t") or ord(ch) == 0x7F), None)
+    if bad is not None:
+        raise ConfigError(
+            f"override value {text!r} holds the control character {bad!r}; "
+            "allowed: one TOML value on one line"
+        )
+    try:
+        parsed = tomllib.loads(f"v = {text}")
+    except tomllib.TOMLDecodeError:
+        return text
+    if set(parsed) != {"v"}:  # pragma: no cover - impossible without a line break
+        raise ConfigError(f"override value {text!r} is not one value; allowed: one TOML value")
+    return parsed["v"]
+
+
+def parse_override(item: str) -> tuple[str, str, Any]:
+    """Split ``section.key=value`` into its parts (value parsed as TOML)."""
+    key, sep, text = item.partition("=")
+    if not sep:
+        raise ConfigError(f"override {item!r} is invalid; allowed: section.key=value")
+    section, name = split_key(key.strip())
+    try:
+        return section, name, parse_value(text.strip())
+    except ConfigError as exc:
+        raise ConfigError(f"{section}.{name}: {exc}") from None
+
+
+@dataclass(frozen=True)
+class Assembled:
+    """A configuration and the keys the user set.
+
+    Attributes
+    ----------
+    config : Config
+        The validated configuration.
+    explicit : frozenset of str
+        ``section.key`` given by a flag or override, or by the file with a
+        value other than the one below it (preset and defaults).
+    """
+
+    config: Config
+    explicit: frozenset[str]
+
+
+def _merge(values: dict[str, dict[str, Any]], new: Mapping[str, Any]) -> None:
+    for section, entries in new.items():
+        if not isinstance(entries, Mapping):
+            raise ConfigError(f"[{section}] must be a table of keys, got {entries!r}")
+        values.setdefault(section, {}).update(entries)
+
+
+def _differs(base: Config, section: str, name: str, value: Any) -> bool:
+    """Whether a file value changes the base (an unusable value counts as a change)."""
+    meta = section_fields(section).get(name)
+    if meta is None:
+        return True
+    try:
+        coerced = coerce_value(section, name, meta, value)
+    except ValueError:
+        return True
+    return bool(coerced != getattr(getattr(base, section), name))
+
+
+def assemble(
+    preset_name: str = "paper",
+    config_file: str | Path | None = None,
+    flags: Mapping[str, Mapping[str, Any]] | None = None,
+    overrides: Iterable[str] | None = None,
+    defaults: Mapping[str, Mapping[str, Any]] | None = None,
+) -> Assembled:
+    """Merge every source, in precedence order, and note what the user set.
+
+    Parameters
+    ----------
+    preset_name : str
+        Name of the preset at the bottom (:data:`scanvib.config.params.PRESETS`).
+    config_file : path, optional
+        A TOML file with ``[section]`` tables.
+    flags : mapping, optional
+        ``{section: {key: value}}`` from named flags.
+    overrides : iterable of str, optional
+        ``section.key=value`` items.
+    defaults : mapping, optional
+        A command's own defaults, between the preset and the file.
+
+    Examples
+    --------
+    >>> a = assemble("paper", overrides=["controller.beta=10"])
+    >>> a.config.controller.beta, sorted(a.explicit)
+    (10.0, ['controller.beta'])
+    """
+    values: dict[str, dict[str, Any]] = {}
+    _merge(values, defaults or {})
+    base = apply(preset(preset_name), values)
+    explicit: set[str] = set()
+    if config_file is not None:
+        data = load_toml(config_file)
+        _merge(values, data)
+        for section, entries in data.items():
+            for name, value in entries.items():
+                _check_key(section, name)
+                if _differs(base, section, name, value):
+                    explicit.add(f"{section}.{name}")
+    _merge(values, flags or {})
+    explicit.update(f"{s}.{k}" for s, entries in (flags or {}).items() for k in entries)
+    for item in overrides or []:
+        section, name, value = parse_override(item)
+        _merge(values, {section: {name: value}})
+        explicit.add(f"{section}.{name}")
+    return Assembled(apply(preset(preset_name), values), frozenset(explicit))
+
+
+def build(
+    preset_name: str = "paper",
+    config_file: str | Path | None = None,
+    flags: Mapping[str, Mapping[str, Any]] | None = None,
+    overrides: Iterable[str] | None = None,
+    defaults: Mapping[str, Mapping[str, Any]] | None = None,
+) -> Config:
+    """Assemble a configuration from all sources and refuse settings that take no effect.
+
+    The layers, lowest first: the preset, a study's ``defaults``, the config
+    file, ``flags`` (section → key → value) and ``overrides``
+    (``"section.key=value"`` strings); see :func:`assemble`.
+
+    Raises
+    ------
+    ConfigError
+        For an unknown preset, section or key, or an unusable file.
+    ParameterError
+        For an invalid value, or a setting that cannot take effect
+        (:func:`scanvib.config.effect.check_settings`).
+    """
+    from scanvib.config.effect import check_settings
+
+    built = assemble(preset_name, config_file, flags, overrides, defaults)
+    check_settings(built.config, built.explicit)
+    return built.config
+
+
+def to_toml(config: Config) -> str:
+    """The configuration as TOML: every key that takes effect.
+
+    Keys that take no effect in ``config`` (:func:`scanvib.config.effect.inert_keys`)
+    follow their section as comments that name the switch they need, so the
+    text loads back to the same configuration and hides nothing.
+    """
+    from scanvib.config.effect import effective_dict, inert_keys
+
+    inert = inert_keys(config)
+    full = config.to_dict()
+    parts = []
+    for section, entries in effective_dict(config).items():
+        text = tomli_w.dumps({section: entries})
+        notes = [
+            f"# {line}  (no effect without {inert[f'{section}.{k}']})"
+            for k, v in full[section].items()
+            if f"{section}.{k}" in inert
+            for line in tomli_w.dumps({k: v}).splitlines()
+        ]
+        parts.append(text + "".join(n + "\n" for n in notes))
+    return "\n".join(parts)

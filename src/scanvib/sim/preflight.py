@@ -1,0 +1,339 @@
+"""Runs whose outcome is known before they start: refused or failed at once.
+
+A run is refused or failed *before* it starts when its outcome is already
+known (:func:`preflight`), so a runaway design can never be reported as a
+success just because it had not yet reached ``simulation.divergence_bound``:
+
+1. **Unstable loop** (exit 3, :class:`RunFailedError`, ``time = 0``). The loop is
+   linearised exactly (:func:`loop_jacobian`: the compiled right-hand side
+   :func:`scanvib.model.loop.rhs` evaluated at unit vectors, with the friction law
+   replaced by its linear part: f = g for the dead zone and Coulomb laws,
+   f = g − f_v ẋ_s for ``viscous_coulomb``; the same matrix as
+   :func:`scanvib.analysis.stability.closed_loop_poles` for those). With a feedback
+   controller the run fails if a closed-loop pole has Re p ≥ 0. Why this
+   implies divergence of the *nonlinear* plant: every friction law differs
+   from its linear part by a bounded term, |f − f_lin| ≤ w̄ (w̄ = d for the
+   dead zone, max(f_s + f_v v_stick, f_k) for the others), which enters the
+   linear loop like a bounded disturbance w. The component z = l·x of the
+   state along an unstable mode (left eigenvector l, Re λ = σ ≥ 0) obeys
+   ż = λz + (l·b)w + (l·b_r)r, so d|z|/dt ≥ σ|z| − |l·b|w̄ − |l·b_r||r|: once
+   |z| passes (|l·b|w̄ + |l·b_r||r|)/σ it grows at least like e^{σt} — at
+   large amplitude the dead zone is negligible. Conversely, a stable linear
+   loop driven by the bounded w and the bounded reference stays bounded, so
+   the rule is exact in both directions up to that threshold
+   (``tests/test_failed_runs.py`` checks it on long simulations). Input
+   saturation would turn the growth into a limit cycle at ±u_max, which is
+   no better a result, so the rule ignores it.
+2. **Passive design / open-loop input**: no loop, so the plant alone decides.
+   Its linear part is a passive mechanical system (c_t/m_t, c_s/m_s,
+   f_v ≥ 0), stable or marginal, except one case: with c_t/m_t = 0 a
+   non-zero constant input accelerates the drive forever (ẋ_t = (b_t/m_t)u·t),
+   which is a failed run.
+3. **Numerical divergence** (exit 2, :class:`RunRefusedError`, the field
+   ``simulation.dt``): RK4 maps a linear mode λ to R(λ·dt) = 1 + z + z²/2 +
+   z³/6 + z⁴/24 per step, so the run is refused when a stable pole has
+   |R(λ·dt)| ≥ 1 (the step would make a stable loop blow up): the loop and
+   reference poles for the continuous kernel, the plant's for the RK4
+   sub-steps of a sampled run.
+4. **Sampled controllers**: the sample-rate rule of
+   :func:`scanvib.discrete.sample_rate.check_sample_rate` (exit 2, ``controller.sample_rate``)
+   and, for any discrete design, the spectral radius of the sampled loop
+   (:func:`scanvib.sim.hybrid.run_design`).
+
+Every other growth is caught by the divergence bound during the run. The
+batch kernel screens each run with the same rule in compiled code
+(:func:`screen_run`: characteristic polynomial, Routh-Hurwitz, and a Fujiwara
+bound on the poles for the RK4 step); a run it cannot decide with a clear
+margin is decided by :func:`preflight` exactly as a single run, so batch and
+single runs always agree.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from scanvib.config.params import Config
+from scanvib.discrete.sample_rate import sampled_rule_failure
+from scanvib.discrete.sampled import substeps
+from scanvib.errors import (
+    OK,
+    RUNAWAY,
+    STEP,
+    UNSTABLE,
+    RunFailedError,
+    RunRefusedError,
+)
+from scanvib.model.loop import (
+    ATD,
+    N_STATES,
+    P_CT,
+    P_FC,
+    P_FRICTION,
+    P_FV,
+    P_LINEAR,
+    P_OMEGA,
+    P_PASSIVE,
+    P_UPASS,
+    P_VD,
+    P_VSTICK,
+    P_XI,
+    Q1,
+    Q2,
+    UC,
+    V_T,
+    VS,
+    VTD,
+    XS,
+    pack,
+    rhs,
+)
+from scanvib.model.plant import VISCOUS_COULOMB
+
+__all__ = [
+    "loop_jacobian",
+    "loop_poles",
+    "preflight",
+    "rk4_gain",
+    "screen_run",
+    "step_refusal",
+    "substep_refusal",
+]
+
+
+#: States of :func:`loop_jacobian`: the loop [ẋ_t, x̃_s, x̃̇_s, q₁, q₂, u_c], then the reference.
+LOOP_STATES = np.array([V_T, XS, VS, Q1, Q2, UC, VTD, ATD], dtype=np.int64)
+N_LOOP = 6  # loop states of a feedback controller (a passive one: 5, u_c is constant)
+N_JAC = LOOP_STATES.size
+
+
+@njit(cache=True)
+def loop_jacobian(p: np.ndarray, J: np.ndarray) -> None:
+    """The linear part of the closed loop over :data:`LOOP_STATES`, into ``J`` (8 × 8).
+
+    :func:`scanvib.model.loop.rhs` with V_d = 0 and the friction law replaced by its
+    linear part (see the module docstring) is linear in the state, so its value
+    at each unit vector is a column. x_t is left out: nothing depends on it.
+    """
+    q = p.copy()
+    q[P_VD] = 0.0
+    if q[P_LINEAR] == 0.0 and q[P_FRICTION] == VISCOUS_COULOMB and q[P_FV] > 0.0:
+        q[P_FC] = 0.0  # the Coulomb term is bounded: not part of the linear loop
+        q[P_VSTICK] = 0.0  # no stick band: f = g - f_v ẋ_s everywhere
+    else:
+        q[P_LINEAR] = 1.0
+    y = np.zeros(N_STATES)
+    dy = np.zeros(N_STATES)
+    for j in range(N_JAC):
+        y[:] = 0.0
+        y[LOOP_STATES[j]] = 1.0
+        rhs(y, q, dy)
+        for i in range(N_JAC):
+            J[i, j] = dy[LOOP_STATES[i]]
+
+
+def loop_poles(config: Config) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(loop, reference, plant) poles of the linearised run, in rad/s.
+
+    ``loop``: the closed loop (a passive design: plant and estimator, u_c held);
+    ``reference``: the filter of Eq. (10); ``plant``: [ẋ_t, x̃_s, x̃̇_s] at held u.
+    """
+    J = np.empty((N_JAC, N_JAC))
+    loop_jacobian(pack(config), J)
+    n = N_LOOP - 1 if config.controller.kind == "passive" else N_LOOP
+    return (
+        np.linalg.eigvals(J[:n, :n]),
+        np.linalg.eigvals(J[N_LOOP:, N_LOOP:]),
+        np.linalg.eigvals(J[:3, :3]),
+    )
+
+
+def rk4_gain(z: np.ndarray) -> np.ndarray:
+    """|R(z)| of classical RK4, R(z) = 1 + z + z²/2 + z³/6 + z⁴/24 (per step on mode e^{λt})."""
+    z = np.asarray(z, dtype=complex)
+    return np.abs(1.0 + z * (1.0 + z * (0.5 + z * (1.0 / 6.0 + z / 24.0))))
+
+
+def _step_unstable(poles: np.ndarray, dt: float) -> bool:
+    """Whether RK4 at ``dt`` turns a stable (or marginal) pole into a growing one."""
+    stable = poles.real < 0.0
+    gain = rk4_gain(poles * dt)
+    return bool(np.any(gain[stable] >= 1.0) or np.any(gain[~stable] > 1.0 + 1e-12))
+
+
+def _largest_step(poles: np.ndarray, dt: float) -> float:
+    """About the largest RK4 step (≤ dt) that keeps every pole's mode from growing."""
+    lo, hi = 0.0, dt
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if _step_unstable(poles, mid) else (mid, hi)
+    return lo
+
+
+def _pole_text(p: complex) -> str:
+    return f"{p.real:.4g} {'+' if p.imag >= 0 else '-'} {abs(p.imag):.4g}j 1/s"
+
+
+def preflight(config: Config) -> RunFailedError | RunRefusedError | None:
+    """The failure (or refusal) of a run decided before it starts, else None.
+
+    The rules are in the module docstring. The checks cost well under a
+    millisecond (a sampled run's rate rule about one), far less than a run.
+    """
+    ctrl, plant, sim = config.controller, config.plant, config.simulation
+    loop, ref, plant_poles = loop_poles(config)
+    if ctrl.kind == "passive":
+        if plant.ct_mt == 0.0 and config.passive_input != 0.0:
+            return RunFailedError(
+                f"run failed at t = 0 s: with plant.ct_mt = 0 the passive input u = "
+                f"{config.passive_input:g} accelerates the drive without bound (no drive "
+                "damping, no feedback); allowed: plant.ct_mt > 0 or a feedback controller",
+                0.0,
+                RUNAWAY,
+            )
+    elif not (worst := loop[np.argmax(loop.real)]).real < 0.0:
+        return RunFailedError(
+            f"run failed at t = 0 s: the closed loop is unstable (pole {_pole_text(worst)} "
+            "by linear analysis, as scanvib analyze reports), so the run would diverge; "
+            "allowed: a design whose closed-loop poles all have Re p < 0",
+            0.0,
+            UNSTABLE,
+        )
+    if ctrl.sample_rate > 0:
+        refused = sampled_rule_failure(config)
+        if refused is not None:
+            return refused
+        return substep_refusal(config, 1.0 / ctrl.sample_rate, plant_poles)
+    if sim.solver == "rk4":
+        return step_refusal(sim.dt, np.concatenate([loop, ref]), sim.dt, "the closed loop")
+    return None
+
+
+def step_refusal(dt: float, poles: np.ndarray, step: float, what: str) -> RunRefusedError | None:
+    """The refusal of ``simulation.dt = dt`` if an RK4 ``step`` makes a stable pole grow."""
+    if not _step_unstable(poles, step):
+        return None
+    fastest = poles[np.argmax(np.abs(poles))]
+    largest = _largest_step(poles, step)
+    return RunRefusedError(
+        f"simulation.dt = {dt:g} s is too large for the design: an RK4 step of {step:.4g} s "
+        f"makes a stable mode of {what} grow (pole {_pole_text(fastest)}, |R(λ·dt)| = "
+        f"{float(np.max(rk4_gain(poles * step))):.4g}), so the run would diverge numerically; "
+        f"allowed: <= {largest:.4g} s",
+        STEP,
+    )
+
+
+def substep_refusal(
+    config: Config, period: float, plant_poles: np.ndarray | None = None
+) -> RunRefusedError | None:
+    """:func:`step_refusal` for the plant's RK4 sub-steps of a sampled run at ``period`` s."""
+
+    if plant_poles is None:
+        plant_poles = loop_poles(config)[2]
+    dt = config.simulation.dt
+    return step_refusal(dt, plant_poles, period / substeps(period, dt), "the plant")
+
+
+@njit(cache=True)
+def _charpoly(A: np.ndarray, n: int, c: np.ndarray) -> None:
+    """Monic characteristic polynomial of A[:n, :n] (Faddeev-LeVerrier): c[k] of s^(n-k)."""
+    M = np.zeros((n, n))
+    AM = np.zeros((n, n))
+    c[0] = 1.0
+    for k in range(1, n + 1):
+        for i in range(n):
+            M[i, i] += c[k - 1]
+        tr = 0.0
+        for i in range(n):
+            for j in range(n):
+                acc = 0.0
+                for m in range(n):
+                    acc += A[i, m] * M[m, j]
+                AM[i, j] = acc
+            tr += AM[i, i]
+        c[k] = -tr / k
+        for i in range(n):
+            for j in range(n):
+                M[i, j] = AM[i, j]
+
+
+@njit(cache=True)
+def _routh(c: np.ndarray, n: int, margin: float) -> int:
+    """Routh-Hurwitz on s^n + c1 s^(n-1) + ... + cn: 1 stable, -1 unstable, 0 too close to say.
+
+    The polynomial should be scaled so that its roots are of order one; an
+    element of the first column within ``margin`` of its row's largest is "too close".
+    """
+    width = n // 2 + 1
+    prev = np.zeros(width + 1)
+    cur = np.zeros(width + 1)
+    for j in range(width):
+        if 2 * j <= n:
+            prev[j] = c[2 * j]
+        if 2 * j + 1 <= n:
+            cur[j] = c[2 * j + 1]
+    verdict = 1
+    for _ in range(n):
+        size = 0.0
+        for j in range(width):
+            size = max(size, abs(cur[j]))
+        if not abs(cur[0]) > margin * size or size == 0.0:
+            return 0
+        if cur[0] < 0.0:
+            verdict = -1
+        nxt = np.zeros(width + 1)
+        for j in range(width):
+            nxt[j] = (cur[0] * prev[j + 1] - prev[0] * cur[j + 1]) / cur[0]
+        prev, cur = cur, nxt
+    return verdict
+
+
+@njit(cache=True)
+def screen_run(p: np.ndarray, dt: float) -> int:
+    """The pre-run rule of :func:`preflight` for a continuous RK4 run, in compiled code.
+
+    Returns :data:`OK`, :data:`UNSTABLE` or :data:`RUNAWAY` when the verdict is
+    clear, and -1 when it is too close to call in floating point (or the step
+    may be too large), for :func:`preflight` to decide exactly.
+    """
+    J = np.empty((N_JAC, N_JAC))
+    loop_jacobian(p, J)
+    passive = p[P_PASSIVE] != 0.0
+    n = N_LOOP - 1 if passive else N_LOOP
+    scale = 0.0
+    for i in range(n):
+        for j in range(n):
+            scale = max(scale, abs(J[i, j]))
+    if not (scale > 0.0 and math.isfinite(scale)):
+        return -1
+    A = J[:n, :n] / scale
+    c = np.empty(n + 1)
+    _charpoly(A, n, c)
+    # Rescale the roots to order one: r is the geometric mean of their moduli.
+    r = abs(c[n]) ** (1.0 / n) if c[n] != 0.0 else 1.0
+    for k in range(1, n + 1):
+        c[k] /= r**k
+    scale *= r
+    if passive:
+        if p[P_CT] == 0.0 and p[P_UPASS] != 0.0:
+            return RUNAWAY
+    else:
+        verdict = _routh(c, n, 1e-6)
+        if verdict == 0:
+            return -1
+        if verdict < 0:
+            return UNSTABLE
+    # Fujiwara's bound on the largest |pole|, then the RK4 half-disk |z| <= 2.5 (|R| <= 1).
+    bound = 0.0
+    for k in range(1, n + 1):
+        a = abs(c[k]) / (2.0 if k == n else 1.0)
+        bound = max(bound, a ** (1.0 / k))
+    bound = 2.0 * bound * scale
+    w, xi = p[P_OMEGA], p[P_XI]
+    ref = w * (xi + math.sqrt(xi * xi - 1.0)) if xi > 1.0 else w
+    if max(bound, ref) * dt > 2.5:
+        return -1
+    return OK

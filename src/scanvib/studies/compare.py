@@ -1,0 +1,417 @@
+"""One benchmark harness: the paper's controller against what engineers use instead.
+
+Every method is a :class:`~scanvib.discrete.sampled.DiscreteDesign` run by
+:func:`scanvib.sim.hybrid.run_design` on the same plant, sampled at the same rate
+(``controller.sample_rate``; 1 kHz when the base configuration is continuous),
+with the same input limit ``actuator.u_max`` (and rate limit), the same sensors
+and the same noise and plate seeds within a scenario. Each method is tuned by
+its own rule, always on the scenario's *nominal* model:
+
+================ ===============================================================
+method           design and tuning rule
+================ ===============================================================
+``paper``        Eq. (17) with the configuration's α, β, T (Section 4: 60, 160, 0.1)
+``paper_ff``     the same plus the speed feed-forward u_ff (beyond the paper)
+``pi``           PI speed loop on ẋ_t, both closed-loop poles at −ω_c, ω_c = the
+                 reference's ω (:func:`scanvib.discrete.baselines.pi_gains`)
+``pi_zvd``       that PI with its speed command convolved with a ZVD shaper
+                 designed at the nominal mode (f_n, ζ) of the strip
+``pi_ei``        the same with an EI shaper (V_tol = 5 %)
+``pi_notch``     that PI with a notch on the speed error at the nominal ω_n,
+                 zero damping = the mode's ζ, pole damping 0.5
+``passive``      open loop u[k] = (c_t/b_t)·V_cmd[k], the velocity-matched input
+                 of Sections 4–5 (a constant on a step)
+``passive_slow`` the same at half the speed ("doing nothing": scan slower); its
+                 run and scan window are twice as long, so it covers the same path
+================ ===============================================================
+
+Every method follows the same reference filter of Eq. (10) on its command.
+The open-loop inputs read no sensor, so their fault monitor is off.
+
+Scenarios (:func:`scenarios`), each on top of the base configuration:
+
+1. ``step``: the base as it is (Section 4: a step to V_d, paper plant);
+2. ``plate``: Section 5 in simulation: :data:`scanvib.studies.experiment.EXPERIMENT_DEFAULTS`
+   (V_d = 0.06 m/s, random plate, u_max = 0.3) except its run length, with the
+   ``mems`` sensors and fault detection;
+3. ``mode_-20`` / ``mode_+20``: the plant's mode 20 % below / above the model
+   (k_s/m_s × 0.8² / 1.2²); every design, shaper and notch stays on the model;
+4. ``mems``: the ``mems`` sensors (noise, offsets, scale errors, quantization)
+   on the Section 4 step;
+5. ``raster``: a raster scan job (``scan.pattern = "raster"``), run for the job
+   plus a tail of 5 m_t/c_t (≤ 20 s) in which a drive can come to rest.
+
+Time to finish the scan (:func:`finish_time`): on a step, the scan is a line of
+length D = V_d·T/2 (T the scenario's run length, so that the passive input,
+which lags V_d·m_t/c_t behind, also finishes inside its run), and it is finished
+at the first output sample with x_t ≥ D. A raster job is finished when the drive
+has come to rest for good: the first time after which |ẋ_t| ≤ 2 % of the
+nominal V_d to the end of the run. For the slow method both take about twice as
+long; with the passive drive's lag the ratio is below 2 on a step (see
+``tests/test_compare.py``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from scanvib.config.params import PRESETS, Config
+from scanvib.discrete.baselines import mode, pi_design, shaped_command
+from scanvib.discrete.sampled import (
+    CATD,
+    CVTD,
+    M_CMD,
+    N_MEAS,
+    DiscreteDesign,
+    continuous_matrices,
+    design_from_config,
+    zoh,
+)
+from scanvib.discrete.shapers import Shaper
+from scanvib.discrete.shapers import design as design_shaper
+from scanvib.errors import ParameterError, SimulationError
+from scanvib.rig.scan import job_duration, speed_command
+from scanvib.sim.hybrid import run_design
+from scanvib.sim.metrics import METRIC_NAMES, SETTLING_BAND, compute_metrics, rms
+from scanvib.sim.simulate import SimulationResult
+
+#: Sample rate of every method when the base configuration is continuous, Hz.
+DEFAULT_RATE = 1000.0
+#: The mode-frequency errors of scenario 3 (plant f_n / model f_n − 1).
+MODE_ERRORS = (-0.2, 0.2)
+#: Vibration tolerance of the EI shaper.
+EI_VTOL = 0.05
+#: "Doing nothing": the slow passive run scans at V_d / SLOW_FACTOR.
+SLOW_FACTOR = 2.0
+#: Tail after a raster job, in drive time constants m_t/c_t, and its cap (s).
+RASTER_TAIL_TAUS, RASTER_TAIL_MAX = 5.0, 20.0
+
+#: The config fields the comparison sets itself in every cell (:func:`method_config`):
+#: the controller kind, the feed-forward and the passive input are each method's
+#: own, so a user's value of one of them would have no effect. α is the user's for
+#: the Eq. (17) methods (0 for the baselines), and every other setting is the
+#: base of the ``step`` scenario; the other scenarios change only what their
+#: description says.
+STUDY_SETS: frozenset[str] = frozenset(
+    {"controller.kind", "controller.feedforward", "controller.passive_input"}
+)
+
+#: Method name → (legend label, tuning rule), in table order.
+METHODS: dict[str, tuple[str, str]] = {
+    "paper": ("Eq. (17)", "paper's α, β, T"),
+    "paper_ff": (
+        "Eq. (17) + feed-forward",
+        "paper's α, β, T; u_ff = (m_t/b_t)(v̇_td + (c_t/m_t) v_td)",
+    ),
+    "pi": ("PI", "poles at −ω_c (double), ω_c = ω of Eq. (10)"),
+    "pi_zvd": ("PI + ZVD shaper", "PI rule; ZVD at the nominal (f_n, ζ)"),
+    "pi_ei": ("PI + EI shaper", f"PI rule; EI (V_tol = {EI_VTOL:g}) at the nominal (f_n, ζ)"),
+    "pi_notch": ("PI + notch", "PI rule; notch at the nominal ω_n, ζ_z = ζ, ζ_p = 0.5"),
+    "passive": ("passive", "open loop u = (c_t/b_t)·V_cmd (velocity-matched)"),
+    "passive_slow": ("passive, half speed", "open loop at V_d/2; run and window 2× as long"),
+}
+SHAPED = {"pi_zvd": "zvd", "pi_ei": "ei"}
+#: Columns beside :data:`scanvib.sim.metrics.METRIC_NAMES` (see :class:`Outcome`).
+EXTRA_NAMES = ("finish_time", "vib_rms_end")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A plant to run every method on, and the model they are designed on.
+
+    ``distance`` is the scan distance D of a step scenario (m; ``None`` for a raster job).
+    """
+
+    name: str
+    description: str
+    config: Config
+    nominal: Config
+    distance: float | None
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One (scenario, method): what is designed, on what, and what is run."""
+
+    scenario: Scenario
+    method: str
+    design_config: Config  #: the nominal configuration the design was built from
+    config: Config  #: the configuration that is simulated (the scenario's plant)
+    design: DiscreteDesign
+    command: np.ndarray  #: speed command per controller sample, m/s (after any shaper)
+    shaper: Shaper | None
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """A simulated cell: its result (``None`` if it diverged) and its table row.
+
+    ``metrics`` holds :func:`~scanvib.sim.metrics.compute_metrics` and the extras of
+    :data:`EXTRA_NAMES`: ``finish_time`` (s, :func:`finish_time`) and
+    ``vib_rms_end``, the RMS of x̃̈_s over the last quarter of the scan window
+    (m/s²; larger than ``vib_rms``: the vibration grows).
+    """
+
+    cell: Cell
+    result: SimulationResult | None
+    metrics: dict[str, float | None]
+    status: str  #: "ok" or the divergence message
+
+    @property
+    def ok(self) -> bool:
+        """True if the run finished without diverging."""
+        return self.result is not None
+
+
+def sampled_base(config: Config) -> Config:
+    """``config`` sampled at :data:`DEFAULT_RATE` if it is continuous."""
+    if config.controller.sample_rate > 0:
+        return config
+    return config.with_values("controller", sample_rate=DEFAULT_RATE)
+
+
+def with_mems_sensors(config: Config) -> Config:
+    """The ``mems`` preset's sensors and fault detection, keeping the noise seed."""
+    mems = PRESETS["mems"]
+    sensors = dataclasses.replace(mems.sensors, seed=config.sensors.seed)
+    c = mems.controller
+    return dataclasses.replace(config, sensors=sensors).with_values(
+        "controller", spike_threshold=c.spike_threshold, stuck_samples=c.stuck_samples
+    )
+
+
+def raster_tail(config: Config) -> float:
+    """Time after a raster job in which a drive can come to rest, s."""
+    ct = config.plant.ct_mt
+    return RASTER_TAIL_MAX if ct <= 0 else min(RASTER_TAIL_TAUS / ct, RASTER_TAIL_MAX)
+
+
+def section5(config: Config) -> Config:
+    """Section 5 on top of ``config``: the experiment's defaults but its run length."""
+    from scanvib.config.sources import apply
+    from scanvib.studies.experiment import EXPERIMENT_DEFAULTS
+
+    values = {s: dict(v) for s, v in EXPERIMENT_DEFAULTS.items() if s != "simulation"}
+    return with_mems_sensors(apply(config, values))
+
+
+def _step(name: str, description: str, config: Config, nominal: Config | None = None):
+    sim = config.simulation
+    distance = config.reference.speed * sim.duration / 2.0
+    return Scenario(name, description, config, nominal or config, distance)
+
+
+def scenarios(base: Config) -> list[Scenario]:
+    """The scenarios of the comparison on top of ``base`` (see the module docstring)."""
+    base = sampled_base(base)
+    out = [_step("step", "Section 4 step, paper plant", base)]
+    out.append(_step("plate", "Section 5: uneven plate, MEMS sensors, saturation", section5(base)))
+    for err in MODE_ERRORS:
+        plant = base.with_values("plant", ks_ms=base.plant.ks_ms * (1.0 + err) ** 2)
+        text = f"plant mode {100 * err:+.0f}% off the model; designs on the model"
+        out.append(_step(f"mode_{100 * err:+.0f}", text, plant, nominal=base))
+    out.append(_step("mems", "MEMS sensors (noise, offsets) on the step", with_mems_sensors(base)))
+    raster = base.with_values("scan", pattern="raster")
+    duration = job_duration(raster) + raster_tail(raster)
+    raster = raster.with_values("simulation", duration=duration)
+    text = f"raster job, {raster.scan.lines} lines of {1e3 * raster.scan.line_length:g} mm"
+    out.append(Scenario("raster", text, raster, raster, None))
+    return out
+
+
+def slower(config: Config) -> Config:
+    """``config`` at V_d / SLOW_FACTOR, its run and scan window that much longer."""
+    sim = config.simulation
+    cfg = config.with_values("reference", speed=config.reference.speed / SLOW_FACTOR)
+    if cfg.scan.pattern == "step":
+        duration = SLOW_FACTOR * sim.duration
+    else:
+        duration = job_duration(cfg) + raster_tail(cfg)
+    return cfg.with_values(
+        "simulation", duration=duration, window_start=SLOW_FACTOR * sim.window_start
+    )
+
+
+def method_config(config: Config, method: str) -> Config:
+    """The configuration of ``method`` on ``config`` (controller section, slow speed).
+
+    Baselines get α = 0, so the recorded err_vel/err_acc are the plain
+    tracking errors ẋ_t − v_td and ẍ_t − v̇_td.
+    """
+    if method not in METHODS:
+        raise KeyError(method)
+    if method in ("paper", "paper_ff"):
+        return config.with_values("controller", kind="paper", feedforward=method == "paper_ff")
+    if method.startswith("passive"):
+        cfg = config.with_values("controller", kind="passive", passive_input=None, alpha=0.0)
+        return slower(cfg) if method == "passive_slow" else cfg
+    return config.with_values("controller", kind="paper", feedforward=False, alpha=0.0)
+
+
+def open_loop_design(config: Config) -> DiscreteDesign:
+    """u[k] = (c_t/b_t)·V_cmd[k]: the velocity-matched input, following the command.
+
+    Only the reference filter of Eq. (10) runs (so v_td is recorded); limits
+    and sample period as for every method; no sensor is read, so no fault check.
+    """
+    base = design_from_config(config)
+    A, B = continuous_matrices(config.with_values("controller", kind="paper"))
+    keep = np.zeros_like(A)
+    keep[[CVTD, CATD]] = 1.0
+    Ad, Bd = zoh(A * keep, B * keep[:, : B.shape[1]], base.period)
+    Du = np.zeros(N_MEAS)
+    Du[M_CMD] = config.plant.ct_mt / config.plant.bt_mt
+    return dataclasses.replace(
+        base, Ad=Ad, Bd=Bd, Cu=np.zeros_like(base.Cu), Du=Du, Fu=np.zeros_like(base.Cu),
+        initial_u=0.0, spike=math.inf, stuck=0,
+    )  # fmt: skip
+
+
+def design_method(nominal: Config, method: str) -> tuple[DiscreteDesign, Shaper | None]:
+    """The design of ``method`` from the nominal configuration of that method."""
+    if method in ("paper", "paper_ff"):
+        return design_from_config(nominal), None
+    if method.startswith("passive"):
+        return open_loop_design(nominal), None
+    shaper = design_shaper(SHAPED[method], *mode(nominal), EI_VTOL) if method in SHAPED else None
+    return pi_design(nominal, notch=method == "pi_notch"), shaper
+
+
+def build_cell(scenario: Scenario, method: str) -> Cell:
+    """Design ``method`` on the scenario's model and prepare its run on the plant."""
+    nominal = method_config(scenario.nominal, method)
+    config = method_config(scenario.config, method)
+    design, shaper = design_method(nominal, method)
+    n = max(1, round(config.simulation.duration / design.period))
+    command = speed_command(config, 1.0 / design.period, n)
+    if shaper is not None:
+        command = shaped_command(command, shaper, design.period)
+    return Cell(scenario, method, nominal, config, design, command, shaper)
+
+
+def finish_time(result: SimulationResult, scenario: Scenario) -> float | None:
+    """When the scan is finished (s; ``None``: not within the run); module docstring."""
+    t = result.t
+    if scenario.distance is not None:
+        done = np.flatnonzero(result["drive_pos"] >= scenario.distance)
+        return float(t[done[0]]) if done.size else None
+    band = SETTLING_BAND * scenario.config.reference.speed
+    moving = np.flatnonzero(np.abs(result["drive_vel"]) > band)
+    if moving.size == 0:
+        return float(t[0])
+    last = moving[-1] + 1
+    return float(t[last]) if last < t.size else None
+
+
+def vib_rms_end(result: SimulationResult) -> float:
+    """RMS of x̃̈_s over the last quarter of the scan window, m/s²."""
+    t, start = result.t, result.config.simulation.window_start
+    late = t >= start + 0.75 * (t[-1] - start)
+    return rms(result["rel_acc"][late])
+
+
+def run_cell(cell: Cell) -> Outcome:
+    """Simulate one cell; a diverging run gives NaN metrics and its message."""
+    try:
+        result = run_design(cell.config, cell.design, cell.command)
+    except SimulationError as exc:
+        nan = dict.fromkeys((*METRIC_NAMES, *EXTRA_NAMES), math.nan)
+        return Outcome(cell, None, nan | {"finish_time": None}, str(exc))
+    extra = {"finish_time": finish_time(result, cell.scenario), "vib_rms_end": vib_rms_end(result)}
+    return Outcome(cell, result, compute_metrics(result) | extra, "ok")
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """Every outcome, by scenario then method, and the base configuration."""
+
+    base: Config
+    scenarios: list[Scenario]
+    outcomes: dict[str, dict[str, Outcome]]
+
+    def rows(self) -> list[Outcome]:
+        """The outcomes in table order (scenario, then method)."""
+        return [o for s in self.scenarios for o in self.outcomes[s.name].values()]
+
+
+def select(
+    base: Config, only: list[str] | None = None, methods: list[str] | None = None
+) -> tuple[list[Scenario], list[str]]:
+    """The scenarios named in ``only`` and the ``methods`` (default: all), validated."""
+    chosen = scenarios(base)
+    known = [s.name for s in chosen]
+    for name in only or []:
+        if name not in known:
+            raise ParameterError(f"scenario {name!r} is unknown; allowed: {', '.join(known)}")
+    for name in methods or []:
+        if name not in METHODS:
+            raise ParameterError(f"method {name!r} is unknown; allowed: {', '.join(METHODS)}")
+    chosen = [s for s in chosen if not only or s.name in only]
+    names = list(methods or METHODS)
+    check_cost_of(chosen, names)
+    return chosen, names
+
+
+def study_configs(base: Config) -> list[Config]:
+    """Every configuration the comparison simulates on ``base`` (each scenario × method).
+
+    A setting takes effect if it does in any of them: ``scan.lines`` counts in
+    the ``raster`` scenario although the base is a step (for the settings check).
+    """
+    return [method_config(s.config, m) for s in scenarios(base) for m in METHODS]
+
+
+def check_cost_of(chosen: list[Scenario], methods: list[str]) -> None:
+    """Refuse a comparison whose runs would not fit in memory or time (before any run).
+
+    Each cell's run (:func:`method_config` on its scenario) must fit alone
+    (:func:`scanvib.sim.budget.check_run`, which names the field, e.g. a long
+    ``simulation.duration``), and all of them together, as every result is
+    kept for the figures.
+    """
+    from scanvib.sim.budget import check_cost, check_run, run_cost
+
+    total_bytes = total_seconds = 0.0
+    for scenario in chosen:
+        for method in methods:
+            config = method_config(scenario.config, method)
+            check_run(config)
+            nbytes, seconds = run_cost(config)
+            total_bytes += nbytes
+            total_seconds += seconds
+    duration = chosen[0].config.simulation.duration if chosen else 0.0
+    check_cost(
+        f"the comparison ({len(chosen)} scenarios × {len(methods)} methods, "
+        f"simulation.duration = {duration:g} s)",
+        nbytes=total_bytes,
+        seconds=total_seconds,
+        allowed="a shorter simulation.duration, fewer scenarios or methods",
+    )
+
+
+def run_compare(
+    base: Config,
+    *,
+    only: list[str] | None = None,
+    methods: list[str] | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> Comparison:
+    """Run every method (or ``methods``) on every scenario (or those named in ``only``).
+
+    Raises :class:`~scanvib.errors.ParameterError` for an unknown name or a
+    scenario the base configuration cannot make.
+    """
+    chosen, names = select(base, only, methods)
+    outcomes: dict[str, dict[str, Outcome]] = {}
+    for scenario in chosen:
+        outcomes[scenario.name] = {}
+        for method in names:
+            if progress is not None:
+                progress(f"{scenario.name}/{method}")
+            outcomes[scenario.name][method] = run_cell(build_cell(scenario, method))
+    return Comparison(sampled_base(base), chosen, outcomes)

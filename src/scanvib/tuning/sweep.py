@@ -1,0 +1,507 @@
+"""Running a sweep: chunked, resumable, streamed to CSV or Parquet.
+
+Layout beside ``--out sweep.csv``:
+
+``sweep.json``
+    The manifest: the sweep definition (base configuration, varied keys and
+    values, chunk size, format) and the scanvib version, plus ``complete``.
+``sweep.csv.parts/chunk-0000000.csv`` ...
+    One file per finished chunk, each written atomically (temporary file +
+    rename), so a chunk file is either complete or absent.
+
+A rerun with the same ``--out`` reads the manifest; if the definition is the
+same it computes only the missing chunks, otherwise it refuses with a
+one-line error instead of mixing results. When every chunk exists, the chunks
+are concatenated in order into ``--out`` (atomically), the manifest is
+marked complete and the chunk files (and then the parts folder, if nothing
+else is in it) are removed. The final file of a resumed sweep is therefore
+identical to that of an uninterrupted one; a chunk file whose row count is
+not its chunk's is computed again, and the reported number of runs is the
+number of rows in the final file.
+
+``sweep.csv.lock``
+    While a sweep runs, it holds an exclusive lock (``flock``) on this file,
+    so a second sweep on the same ``--out`` is refused instead of mixing its
+    chunks with the first one's. The lock dies with its process, so a file
+    left by a killed sweep does not block the next one; it is removed when
+    the sweep ends.
+
+Before anything is built, the sweep's size is checked: the grid's axis
+lengths (their product is the number of runs), the estimated compute time of
+all runs and the memory of one chunk (:mod:`scanvib.sim.budget`), and the disk
+space its table needs.
+
+A run that fails (diverges, or is flagged as failed by the batch kernel) is a
+row like any other, with NaN metrics, the time of the failure in
+``diverged_at`` and the reason in ``failure`` (empty for a run that
+finished); the report counts them.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import shutil
+import sys
+import time
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+from scanvib.config.effect import check_settings
+from scanvib.config.validation import MATCHED
+from scanvib.errors import ConfigError, OutputError, ParameterError
+from scanvib.io.files import atomic_open, check_file_target, sidecar_path, write_json
+from scanvib.sim.budget import check_cost, format_bytes
+from scanvib.sim.metrics import METRIC_NAMES
+from scanvib.tuning.chunk import FAILURE_COLUMN, STATUS_COLUMN, compute_chunk
+from scanvib.tuning.grid import BYTES_PER_CONFIG, Sweep
+from scanvib.tuning.lock import lock_path, parts_dir, sweep_lock
+
+FORMATS = {".csv": "csv", ".parquet": "parquet"}
+#: Estimated bytes of one cell of the result table on disk (a float in
+#: shortest round-trip form and its separator).
+CELL_BYTES = 24
+#: The config fields the sweep itself sets: none beyond the swept keys. Each run
+#: is the base configuration with the grid's (or samples file's) keys; a key the
+#: user both set and swept is refused by :func:`run_sweep` (``user_keys``).
+STUDY_SETS: frozenset[str] = frozenset()
+
+#: A chunk executor: takes (index, base, columns) tasks, yields (index, result).
+Executor = Callable[[Iterable[tuple[int, Any, dict[str, list[Any]]]]], Iterator[tuple[int, Any]]]
+
+
+def failed(chunk: dict[str, Any]) -> int:
+    """Number of failed runs in a computed chunk."""
+    return sum(1 for text in chunk[FAILURE_COLUMN] if text)
+
+
+def _cell(value: Any) -> str:
+    if value is None:
+        return MATCHED
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    text = str(value)
+    if any(ch in text for ch in ',"\n\r'):
+        return '"' + text.replace('"', '""') + '"'
+    return text
+
+
+def csv_rows(columns: list[str], chunk: dict[str, Any]) -> str:
+    """CSV text (no header) of a computed chunk, floats in shortest round-trip form."""
+    lists = [chunk[c].tolist() if isinstance(chunk[c], np.ndarray) else chunk[c] for c in columns]
+    return "".join(",".join(_cell(v) for v in row) + "\n" for row in zip(*lists, strict=True))
+
+
+def _arrow_table(columns: list[str], kinds: dict[str, str], chunk: dict[str, Any]) -> Any:
+    import pyarrow as pa
+
+    arrays = []
+    for c in columns:
+        kind = kinds.get(c, "float")
+        if kind == "text":
+            arrays.append(pa.array([str(v) for v in chunk[c]], type=pa.string()))
+        elif kind == "str":
+            arrays.append(pa.array([_cell(v) for v in chunk[c]], type=pa.string()))
+        else:
+            arrow_type = {"float": pa.float64(), "int": pa.int64(), "bool": pa.bool_()}[kind]
+            arrays.append(pa.array(chunk[c], type=arrow_type))
+    return pa.Table.from_arrays(arrays, names=columns)
+
+
+class Progress:
+    """A one-line progress bar on stderr, shown only on a terminal."""
+
+    def __init__(self, total: int, done: int, stream: IO[str] | None = None) -> None:
+        self.stream = stream if stream is not None else sys.stderr
+        self.enabled = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.total, self.done, self.start_done = total, done, done
+        self.t0 = time.perf_counter()
+
+    def update(self, runs: int) -> None:
+        """Account for ``runs`` more finished runs and redraw."""
+        self.done += runs
+        if not self.enabled:
+            return
+        frac = self.done / self.total if self.total else 1.0
+        rate = (self.done - self.start_done) / max(time.perf_counter() - self.t0, 1e-9)
+        eta = (self.total - self.done) / rate if rate > 0 else math.inf
+        bar = "#" * int(30 * frac)
+        eta_text = f"{eta:6.0f} s" if math.isfinite(eta) else "     ?"
+        self.stream.write(
+            f"\rsweep [{bar:<30}] {self.done}/{self.total} runs, {rate:7.1f}/s, eta {eta_text}"
+        )
+        self.stream.flush()
+
+    def close(self) -> None:
+        """End the bar's line."""
+        if self.enabled:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+@dataclass(frozen=True)
+class SweepReport:
+    """What a sweep did.
+
+    ``n_runs`` is the number of rows in the final file (counted in it), ``n_chunks`` the
+    chunks, ``computed`` and ``resumed`` those computed now and found finished, ``diverged``
+    the rows of failed runs (diverged or flagged, see the module docstring).
+    """
+
+    out: Path
+    n_runs: int
+    n_chunks: int
+    computed: int
+    resumed: int
+    diverged: int
+    already_complete: bool = False
+
+
+def _chunk_path(parts: Path, k: int, fmt: str) -> Path:
+    return parts / f"chunk-{k:07d}.{fmt}"
+
+
+class SweepRunner:
+    """Runs a :class:`~scanvib.tuning.grid.Sweep` into ``out``; see the module docstring."""
+
+    def __init__(self, sweep: Sweep, out: str | Path, chunk_size: int = 1000) -> None:
+        self.sweep, self.out = sweep, Path(out)
+        self.fmt = FORMATS.get(self.out.suffix.lower(), "")
+        if not self.fmt:
+            raise OutputError(f"--out {str(out)!r} must end in .csv or .parquet")
+        if chunk_size < 1:
+            raise ConfigError(f"--chunk-size {chunk_size} is out of range; allowed: >= 1")
+        if self.fmt == "parquet":
+            try:
+                import pyarrow  # noqa: F401
+            except ImportError:
+                raise ConfigError(
+                    "Parquet output needs pyarrow: pip install 'scanvib[parquet]'"
+                ) from None
+        self.chunk_size = chunk_size
+        self.n_runs = len(sweep)
+        self.n_chunks = -(-self.n_runs // chunk_size)
+        self.columns = [*sweep.keys, *METRIC_NAMES, STATUS_COLUMN, FAILURE_COLUMN]
+        self.kinds = {**sweep.kinds(), FAILURE_COLUMN: "text"}
+        self.manifest_path = sidecar_path(self.out)
+        self.parts = parts_dir(self.out)
+        self.lock = lock_path(self.out)
+        self.check_size()
+        self.definition = {**sweep.definition(), "chunk_size": chunk_size, "format": self.fmt}
+
+    def check_size(self) -> None:
+        """Refuse a chunk that would not fit in memory, or a table that would not fit on disk.
+
+        A chunk holds one configuration and one row of results per run
+        (:data:`scanvib.tuning.grid.BYTES_PER_CONFIG`); the table needs its chunks and
+        the final file at once, about :data:`CELL_BYTES` a cell each.
+        """
+        per_chunk = min(self.chunk_size, self.n_runs)
+        check_cost(
+            f"chunk_size = {self.chunk_size} ({per_chunk} runs in memory at once)",
+            nbytes=per_chunk * (BYTES_PER_CONFIG + CELL_BYTES * len(self.columns)),
+            allowed="a smaller chunk_size",
+        )
+        need = 2.0 * self.n_runs * CELL_BYTES * len(self.columns)
+        folder = self.out.parent if str(self.out.parent) else Path(".")
+        while not folder.exists() and folder != folder.parent:
+            folder = folder.parent
+        try:
+            free = float(shutil.disk_usage(folder).free)
+        except OSError:  # pragma: no cover - the write check reports the folder
+            return
+        if need > free:
+            raise ParameterError(
+                f"the sweep table of {self.n_runs} runs is too large: with its chunks it needs "
+                f"about {format_bytes(need)} of disk, over the {format_bytes(free)} free in "
+                f"{str(folder)!r}; allowed: fewer runs, or a folder with more space"
+            )
+
+    def check(self) -> dict[str, Any] | None:
+        """Check ``out`` against its manifest before anything is written.
+
+        Returns the stored manifest when this is a rerun of the same sweep.
+
+        Raises
+        ------
+        OutputError
+            If ``out`` holds other results, or no manifest vouches for it.
+        """
+        check_file_target(self.out)
+        if not self.manifest_path.exists():
+            if self.out.exists() or self.parts.exists():
+                raise OutputError(
+                    f"{str(self.out)!r} exists without its sweep manifest "
+                    f"{str(self.manifest_path)!r}; refusing to overwrite it"
+                )
+            return None
+        try:
+            stored = json.loads(self.manifest_path.read_text(encoding="utf-8"))
+            old = stored["definition"]
+        except (OSError, ValueError, KeyError, TypeError):
+            raise OutputError(
+                f"{str(self.manifest_path)!r} is not a scanvib sweep manifest; refusing to "
+                f"overwrite {str(self.out)!r}"
+            ) from None
+        if old != self.definition:
+            differ = sorted(
+                k for k in set(old) | set(self.definition) if old.get(k) != self.definition.get(k)
+            )
+            raise OutputError(
+                f"{str(self.out)!r} holds a different sweep (differs in: {', '.join(differ)}); "
+                f"use another --out, or delete it with {self.manifest_path.name} and "
+                f"{self.parts.name}/ to start over"
+            )
+        return stored
+
+    def _write_manifest(self, complete: bool, diverged: int | None = None) -> None:
+        write_json(
+            self.manifest_path,
+            {
+                "kind": "scanvib sweep",
+                "complete": complete,
+                "definition": self.definition,
+                "columns": self.columns,
+                "n_chunks": self.n_chunks,
+                "diverged": diverged,
+                "data": self.out.name,
+            },
+        )
+
+    def chunk_rows(self, k: int) -> int:
+        """Number of runs of chunk ``k``."""
+        return min((k + 1) * self.chunk_size, self.n_runs) - k * self.chunk_size
+
+    def _rows_in(self, path: Path) -> int:
+        """Rows of a chunk file (-1 if it cannot be read)."""
+        try:
+            if self.fmt == "csv":
+                with path.open("rb") as handle:
+                    return sum(1 for _ in handle)
+            import pyarrow.parquet as pq
+
+            return int(pq.ParquetFile(path).metadata.num_rows)
+        except Exception:  # a damaged chunk is computed again
+            return -1
+
+    def _done(self) -> set[int]:
+        """The chunks whose files are complete (a file with the wrong row count is redone)."""
+        if not self.parts.is_dir():
+            return set()
+        done = set()
+        for path in self.parts.glob(f"chunk-*.{self.fmt}"):
+            stem = path.stem.removeprefix("chunk-")
+            k = int(stem) if stem.isdigit() else self.n_chunks
+            if k < self.n_chunks and path.is_file() and self._rows_in(path) == self.chunk_rows(k):
+                done.add(k)
+        return done
+
+    def _clean_parts(self) -> None:
+        """Remove the chunk files (and their temporaries) this sweep wrote, then the
+        parts folder if it is empty; anything else in it is left alone."""
+        if not self.parts.is_dir():
+            return
+        for path in self.parts.iterdir():
+            name = path.name
+            stem = name.removeprefix(".").removeprefix("chunk-")
+            ours = name.startswith(("chunk-", ".chunk-")) and stem[:7].isdigit()
+            ours = ours and (name.endswith(f".{self.fmt}") or name.endswith(".tmp"))
+            if ours and path.is_file() and not path.is_symlink():
+                with contextlib.suppress(FileNotFoundError):
+                    path.unlink()
+        with contextlib.suppress(OSError):  # not empty: a file scanvib did not write
+            self.parts.rmdir()
+
+    def tasks(self, pending: list[int]) -> Iterator[tuple[int, Any, dict[str, list[Any]]]]:
+        """(chunk index, base configuration, varied columns) of each pending chunk."""
+        for k in pending:
+            lo, hi = k * self.chunk_size, min((k + 1) * self.chunk_size, self.n_runs)
+            yield k, self.sweep.base, self.sweep.columns(lo, hi)
+
+    def _write_chunk(self, k: int, chunk: dict[str, Any]) -> None:
+        path = _chunk_path(self.parts, k, self.fmt)
+        if self.fmt == "csv":
+            with atomic_open(path) as handle:
+                handle.write(csv_rows(self.columns, chunk))
+        else:
+            import pyarrow.parquet as pq
+
+            table = _arrow_table(self.columns, self.kinds, chunk)
+            with atomic_open(path, "wb") as handle:
+                pq.write_table(table, handle)
+
+    def _assemble(self) -> tuple[int, int]:
+        """Concatenate the chunks into ``out``; returns (rows written, failed runs).
+
+        Raises
+        ------
+        OutputError
+            If the chunks do not hold exactly one row per run (nothing is
+            then written, and the manifest stays incomplete).
+        """
+        failures = rows = 0
+        paths = [_chunk_path(self.parts, k, self.fmt) for k in range(self.n_chunks)]
+        if self.fmt == "csv":
+            with atomic_open(self.out) as dest:
+                dest.write(",".join(self.columns) + "\n")
+                for path in paths:
+                    with path.open(encoding="utf-8") as src:
+                        for line in src:
+                            rows += 1
+                            failures += not line.rstrip("\n").endswith(",")
+                            dest.write(line)
+                self._check_rows(rows)
+            return rows, failures
+        import pyarrow.compute as pc
+        import pyarrow.parquet as pq
+
+        with atomic_open(self.out, "wb") as dest:
+            writer = None
+            for path in paths:
+                table = pq.read_table(path)
+                rows += table.num_rows
+                failures += int(pc.sum(pc.not_equal(table[FAILURE_COLUMN], "")).as_py() or 0)
+                if writer is None:
+                    writer = pq.ParquetWriter(dest, table.schema)
+                writer.write_table(table)
+            if writer is not None:
+                writer.close()
+            self._check_rows(rows)
+        return rows, failures
+
+    def _check_rows(self, rows: int) -> None:
+        if rows != self.n_runs:
+            raise OutputError(
+                f"the chunks of {str(self.out)!r} hold {rows} rows, not the sweep's "
+                f"{self.n_runs}; nothing was written, run the sweep again to redo them"
+            )
+
+    def rows_in_output(self) -> int:
+        """Data rows in the finished ``out`` (-1 if it cannot be read)."""
+        rows = self._rows_in(self.out)
+        return rows - 1 if self.fmt == "csv" and rows > 0 else rows
+
+    def run(
+        self,
+        executor: Executor | None = None,
+        *,
+        progress: IO[str] | None = None,
+        on_chunk: Callable[[int], None] | None = None,
+    ) -> SweepReport:
+        """Compute the missing chunks and assemble ``out``.
+
+        Parameters
+        ----------
+        executor : callable, optional
+            Runs the chunk tasks elsewhere (Dask); default: in-process, all cores.
+        progress : file, optional
+            Where the progress bar goes (default stderr; drawn only on a TTY).
+        on_chunk : callable, optional
+            Called with each chunk index after its file is written (a test hook).
+        """
+        with sweep_lock(self.out):
+            return self._run_locked(executor, progress, on_chunk)
+
+    def _run_locked(
+        self,
+        executor: Executor | None,
+        progress: IO[str] | None,
+        on_chunk: Callable[[int], None] | None,
+    ) -> SweepReport:
+        stored = self.check()
+        if stored is not None and stored.get("complete") and self.out.exists():
+            rows = self.rows_in_output()
+            if rows == self.n_runs:
+                self._clean_parts()
+                return SweepReport(
+                    self.out, rows, self.n_chunks, 0, self.n_chunks,
+                    int(stored.get("diverged") or 0), already_complete=True,
+                )  # fmt: skip
+        self._write_manifest(complete=False)
+        self.parts.mkdir(parents=True, exist_ok=True)
+        done = self._done()
+        pending = [k for k in range(self.n_chunks) if k not in done]
+        bar = Progress(self.n_runs, sum(self.chunk_rows(k) for k in done), progress)
+        if executor is None:
+
+            def executor(tasks):  # type: ignore[no-untyped-def]
+                for k, base, columns in tasks:
+                    yield k, compute_chunk(base, columns)
+
+        try:
+            for k, chunk in executor(self.tasks(pending)):
+                if len(chunk[STATUS_COLUMN]) != self.chunk_rows(k):
+                    raise OutputError(
+                        f"chunk {k} came back with {len(chunk[STATUS_COLUMN])} rows, not "
+                        f"{self.chunk_rows(k)}; it was not written"
+                    )
+                self._write_chunk(k, chunk)
+                bar.update(len(chunk[STATUS_COLUMN]))
+                if on_chunk is not None:
+                    on_chunk(k)
+        finally:
+            bar.close()
+        rows, failures = self._assemble()
+        self._write_manifest(complete=True, diverged=failures)
+        self._clean_parts()
+        return SweepReport(self.out, rows, self.n_chunks, len(pending), len(done), failures)
+
+
+def run_sweep(
+    base: Any,
+    out: str | Path,
+    *,
+    grid: list[str] | None = None,
+    samples: str | Path | None = None,
+    chunk_size: int = 1000,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    connect_timeout: float = 10.0,
+    progress: IO[str] | None = None,
+    on_chunk: Callable[[int], None] | None = None,
+    user_keys: frozenset[str] = frozenset(),
+) -> SweepReport:
+    """Define, check and run a sweep; everything is validated before any write.
+
+    Parameters
+    ----------
+    base : Config
+        The configuration of the keys that do not vary.
+    out : str or Path
+        Result table, ``.csv`` or ``.parquet``.
+    grid : list of str, optional
+        ``--grid`` items (Cartesian product).
+    samples : str or Path, optional
+        Sample table CSV (header = keys), instead of ``grid``.
+    chunk_size : int
+        Runs per chunk file (the unit of resumption).
+    scheduler, workers : optional
+        Run on an existing Dask scheduler, or on a local cluster of N workers.
+    connect_timeout : float
+        Seconds to wait for the Dask scheduler.
+    progress, on_chunk : optional
+        See :meth:`SweepRunner.run`.
+    user_keys : frozenset of str
+        The ``section.key`` the user set in ``base``; one that the sweep also
+        varies would have no effect, and is refused.
+    """
+    if bool(grid) == (samples is not None):
+        raise ConfigError("give --grid (repeatable) or --samples FILE.csv, not both or neither")
+    sweep = Sweep.from_grid(base, grid) if grid else Sweep.from_samples(base, samples)  # type: ignore[arg-type]
+    check_settings(base, user_keys, fixed=set(sweep.keys) | STUDY_SETS,
+                   fixed_why="the sweep sets it for each run")  # fmt: skip
+    runner = SweepRunner(sweep, out, chunk_size)
+    runner.check()
+    if scheduler is None and workers is None:
+        return runner.run(progress=progress, on_chunk=on_chunk)
+    from scanvib.tuning.executors import dask_client, dask_executor
+
+    with dask_client(scheduler, workers, connect_timeout) as client:
+        return runner.run(dask_executor(client), progress=progress, on_chunk=on_chunk)

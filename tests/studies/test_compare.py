@@ -1,0 +1,319 @@
+"""The comparison harness (`scanvib compare`): fairness, perturbation, table, CLI.
+
+Expected values are derived here from Table 2 and the definitions in the
+module docstring of scanvib.studies.compare, not read back from the harness.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from cli_run import run
+from scanvib.cli import main
+from scanvib.config.params import PRESETS, Config
+from scanvib.discrete.baselines import pi_design
+from scanvib.sim.hybrid import run_design
+from scanvib.sim.metrics import compute_metrics
+from scanvib.sim.simulate import simulate
+from scanvib.studies.compare import (
+    METHODS,
+    Comparison,
+    build_cell,
+    method_config,
+    run_cell,
+    run_compare,
+    scenarios,
+)
+from scanvib.studies.compare_report import FINISH_SLACK, recommended
+
+SCENARIOS = ("step", "plate", "mode_-20", "mode_+20", "mems", "raster")
+#: Short runs for the CLI: 1.2 s steps, a one-line 10 mm raster job.
+SHORT = ("--duration", "1.2", "--set", "simulation.window_start=0.4", "--set", "scan.lines=1",
+         "--set", "scan.line_length=0.01")  # fmt: skip
+
+
+def short_base() -> Config:
+    cfg = PRESETS["paper"].with_values("simulation", duration=1.2, window_start=0.4)
+    return cfg.with_values("scan", lines=1, line_length=0.01)
+
+
+@pytest.fixture(scope="module")
+def written(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The output folder of one short ``scanvib compare`` run."""
+    out = tmp_path_factory.mktemp("compare") / "out"
+    assert main(["compare", *SHORT, "--out", str(out)]) == 0
+    return out
+
+
+def test_every_method_in_a_scenario_shares_seed_limits_and_rate() -> None:
+    base = PRESETS["paper"].with_values("controller", sample_rate=500.0)
+    base = base.with_values("actuator", u_max=0.7, rate_max=50.0)
+    base = base.with_values("sensors", seed=7).with_values("surface", seed=3)
+    for scenario in scenarios(base):
+        cells = [build_cell(scenario, m) for m in METHODS]
+        for section in ("plant", "sensors", "surface", "actuator", "faults"):
+            values = {json.dumps(getattr(c.config, section).to_dict()) for c in cells}
+            assert len(values) == 1, (scenario.name, section)
+        config = cells[0].config
+        assert config.sensors.seed == 7 and config.surface.seed == 3
+        for c in cells:
+            assert c.design.u_max == config.actuator.u_max
+            assert c.design.rate_max == 50.0
+            assert c.design.period == pytest.approx(1 / 500.0, rel=0, abs=0)
+    by_name = {s.name: s for s in scenarios(base)}
+    # Section 5 has its own input limit and the MEMS sensors; the others keep the base's.
+    assert by_name["plate"].config.actuator.u_max == 0.3
+    assert by_name["step"].config.actuator.u_max == 0.7
+    for name in ("plate", "mems"):
+        s = by_name[name].config.sensors
+        assert s.enabled and s.head_acc_noise == PRESETS["mems"].sensors.head_acc_noise
+
+
+@pytest.mark.parametrize(("name", "factor"), [("mode_-20", 0.8), ("mode_+20", 1.2)])
+def test_mode_error_perturbs_the_plant_and_keeps_the_nominal_designs(
+    name: str, factor: float
+) -> None:
+    by_name = {s.name: s for s in scenarios(short_base())}
+    ks = PRESETS["paper"].plant.ks_ms
+    f_n, zeta = math.sqrt(ks) / (2 * math.pi), 1.88 / (2 * math.sqrt(ks))  # Table 2
+    for method in METHODS:
+        cell, nominal = build_cell(by_name[name], method), build_cell(by_name["step"], method)
+        assert cell.config.plant.ks_ms == pytest.approx(ks * factor**2, rel=1e-15)
+        assert cell.design_config.plant.ks_ms == ks
+        for key in ("Ad", "Bd", "Cu", "Du", "Fu"):
+            assert np.array_equal(getattr(cell.design, key), getattr(nominal.design, key))
+        assert np.array_equal(cell.command, nominal.command)
+        if method == "pi_zvd":  # ZVD lasts one damped period of the nominal mode
+            assert cell.shaper.duration == pytest.approx(1 / (f_n * math.sqrt(1 - zeta**2)))
+    # The check has teeth: a notch designed on the perturbed plant would differ.
+    cell = build_cell(by_name[name], "pi_notch")
+    assert not np.allclose(pi_design(cell.config, notch=True).Ad, cell.design.Ad)
+    # ... and the plant that is simulated is the perturbed one.
+    assert run_cell(cell).result.config.plant.ks_ms == pytest.approx(ks * factor**2)
+
+
+def test_cli_writes_every_file(written: Path) -> None:
+    out = written
+    expected = {f"overlay_{s}.png" for s in SCENARIOS}
+    expected |= {"comparison.csv", "params.json", "report.md"}
+    assert {p.name for p in out.iterdir()} == expected
+    for name in expected:
+        assert (out / name).stat().st_size > 0
+    info = json.loads((out / "params.json").read_text())
+    assert info["scanvib_version"] and len(info["cells"]) == len(SCENARIOS) * len(METHODS)
+    assert info["cells"]["mode_-20/pi"]["config"]["plant"]["ks_ms"] == pytest.approx(2518.0 * 0.64)
+    report = (out / "report.md").read_text()
+    assert "## Recommendation" in report
+    for s in SCENARIOS:
+        assert f"- **{s}**" in report and f"![{s}:" in report
+
+
+def test_table_has_one_row_per_cell_and_matches_a_rerun(written: Path) -> None:
+    out = written
+    rows = list(csv.DictReader((out / "comparison.csv").open()))
+    pairs = [(r["scenario"], r["method"]) for r in rows]
+    assert pairs == [(s, m) for s in SCENARIOS for m in METHODS]
+    report = (out / "report.md").read_text().splitlines()
+    for s, m in pairs:
+        assert sum(line.startswith(f"| {s} | {m} |") for line in report) == 1
+    for r in rows:
+        assert r["status"] == "ok"
+        for key in ("vib_rms", "vib_peak", "speed_error_max", "u_max", "vib_rms_end"):
+            assert math.isfinite(float(r[key])), (r["scenario"], r["method"], key)
+    # Re-run one cell from scratch and recompute its metrics.
+    scenario = {s.name: s for s in scenarios(short_base())}["plate"]
+    cell = build_cell(scenario, "pi_ei")
+    expected = compute_metrics(run_design(cell.config, cell.design, cell.command))
+    row = next(r for r in rows if (r["scenario"], r["method"]) == ("plate", "pi_ei"))
+    for key, value in expected.items():
+        assert (float(row[key]) if row[key] else None) == value, key
+
+
+def _passive_finish(distance: float, speed: float, tau: float) -> float:
+    """Root of x_t(t) = V (t − τ(1 − e^{−t/τ})) = D: the passive drive of Eq. (1)."""
+    return brentq(lambda t: speed * (t - tau * (1 - math.exp(-t / tau))) - distance, 0, 1e3)
+
+
+@pytest.mark.parametrize("duration", [3.0, 40.0])
+def test_slow_passive_takes_about_twice_as_long(duration: float) -> None:
+    base = PRESETS["paper"].with_values("simulation", duration=duration, save_every=1)
+    step = scenarios(base)[0]
+    v, tau, dt = base.reference.speed, 1 / base.plant.ct_mt, base.simulation.dt
+    distance = v * duration / 2  # the definition: D = V_d·T/2
+    times = {}
+    for method, speed in (("passive", v), ("passive_slow", v / 2)):
+        cell = build_cell(step, method)
+        measured = run_cell(cell).metrics["finish_time"]
+        exact = _passive_finish(distance, speed, tau)
+        # The first output sample at or after the exact crossing.
+        assert exact - 1e-9 <= measured <= exact + dt + 1e-9
+        times[method] = measured
+    a = distance / v
+    ratio = times["passive_slow"] / times["passive"]
+    # t ≈ D/V + τ for D/V ≫ τ: the ratio (2a + τ)/(a + τ) tends to 2 from below.
+    assert 1.0 < ratio < 2.0
+    if a > 10 * tau:
+        assert ratio == pytest.approx((2 * a + tau) / (a + tau), abs=0.01) and ratio > 1.9
+
+
+def test_slow_passive_scans_the_same_path_over_twice_the_time() -> None:
+    by_name = {s.name: s for s in scenarios(short_base())}
+    step = build_cell(by_name["step"], "passive_slow").config.simulation
+    assert (step.duration, step.window_start) == (2 * 1.2, 2 * 0.4)
+    cell = build_cell(by_name["raster"], "passive_slow")
+    scan, v = cell.config.scan, PRESETS["paper"].reference.speed
+    moving = np.flatnonzero(cell.command != 0.0)
+    # Two passes of 10 mm at V_d/2 and one dwell between them; the last dwell is at rest.
+    job = 2 * scan.line_length / (v / 2) + scan.dwell
+    assert (moving[-1] + 1) * cell.design.period == pytest.approx(job, abs=1.5e-3)
+
+
+def test_open_loop_input_is_the_section_4_passive_run_on_a_step() -> None:
+    base = short_base().with_values("controller", sample_rate=1000.0)
+    cell = build_cell(scenarios(base)[0], "passive")
+    mine = run_design(cell.config, cell.design, cell.command)
+    theirs = simulate(base.with_values("controller", kind="passive", passive_input=None))
+    assert np.max(np.abs(mine["u"] - 0.05)) == 0.0  # (c_t/b_t)·V_d with Table 2
+    assert np.allclose(mine.data[:, :8], theirs.data[:, :8], rtol=0, atol=1e-15)
+
+
+def test_the_recommendation_follows_the_numbers() -> None:
+    cmp = run_compare(short_base(), only=["step"], methods=["paper", "pi", "passive"])
+    outcomes = cmp.outcomes["step"]
+    pick = recommended(outcomes)
+    vib = {m: o.metrics["vib_rms"] for m, o in outcomes.items()}
+    fin = {m: o.metrics["finish_time"] for m, o in outcomes.items()}
+    fast = min(t for t in fin.values() if t is not None)
+    ok = [m for m in outcomes if fin[m] is not None and fin[m] <= (1 + FINISH_SLACK) * fast]
+    assert pick == min(ok, key=lambda m: vib[m])
+
+    def doctored(method: str, **values: float | None) -> Comparison:
+        o = outcomes[method]
+        new = dict(outcomes) | {method: dataclasses.replace(o, metrics=o.metrics | values)}
+        return Comparison(cmp.base, cmp.scenarios, {"step": new})
+
+    other = next(m for m in ok if m != pick)
+    assert recommended(doctored(other, vib_rms=0.0).outcomes["step"]) == other
+    late = (1 + FINISH_SLACK) * fast * 1.01
+    assert recommended(doctored(other, vib_rms=0.0, finish_time=late).outcomes["step"]) == pick
+    assert recommended(doctored(pick, finish_time=None).outcomes["step"]) != pick
+
+
+@pytest.mark.parametrize(
+    ("args", "text"),
+    [
+        (["--speed", "-1"], "reference.speed = -1.0 is out of range"),
+        (["--scenario", "nope"], "scenario 'nope' is unknown"),
+        (["--method", "lqr"], "method 'lqr' is unknown"),
+        (["--set", "plant.mass=1"], "unknown key plant.mass"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2_and_no_files(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, args: list[str], text: str
+) -> None:
+    out = tmp_path / "out"
+    code, stdout, err = run(capsys, "compare", *args, "--out", str(out))
+    assert code == 2
+    assert err.count("\n") == 1 and err.startswith("scanvib: error:") and text in err
+    assert stdout == "" and not out.exists()
+
+
+# --- issue 11: settings the comparison sets, sizes checked before any run -----------------
+
+
+def _cells(base: Config) -> list:
+    from scanvib.config.effect import effective_dict
+    from scanvib.studies.compare import scenarios
+
+    return [effective_dict(method_config(s.config, m)) for s in scenarios(base) for m in METHODS]
+
+
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [
+        ("controller.kind", "passive"),
+        ("controller.feedforward", True),
+        ("controller.passive_input", 3.0),
+    ],
+)
+def test_study_sets_keys_have_no_effect_on_any_cell(key: str, value: object) -> None:
+    from scanvib.studies.compare import STUDY_SETS
+
+    assert key in STUDY_SETS
+    section, name = key.split(".")
+    base = short_base()
+    assert _cells(base.with_values(section, **{name: value})) == _cells(base)
+
+
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [("controller.alpha", 30.0), ("controller.beta", 99.0), ("scan.lines", 2),
+     ("plant.d", 0.5)],
+)  # fmt: skip
+def test_other_keys_reach_some_cell(key: str, value: float) -> None:
+    from scanvib.studies.compare import STUDY_SETS, study_configs
+
+    assert key not in STUDY_SETS
+    section, name = key.split(".")
+    base = short_base()
+    assert _cells(base.with_values(section, **{name: value})) != _cells(base)
+    assert len(study_configs(base)) == len(SCENARIOS) * len(METHODS)
+
+
+@pytest.mark.parametrize(
+    ("flags", "named"),
+    [
+        (("--duration", "1e7"), "simulation.duration = 1e+07 s"),
+        (
+            (
+                "--preset",
+                "mems",
+                "--set",
+                "scan.lines=1000000000",
+                "--set",
+                "scan.pattern='raster'",
+            ),
+            "scan.lines = 1000000000",
+        ),
+    ],
+)
+def test_oversized_comparison_is_refused_before_any_run(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    flags,
+    named,
+) -> None:
+    import scanvib.studies.compare as compare_module
+
+    def refuse(*args, **kwargs):  # type: ignore[no-untyped-def]
+        raise AssertionError("a cell ran before the size check")
+
+    monkeypatch.setattr(compare_module, "run_design", refuse)
+    out = tmp_path / "c"
+    code, _, err = run(capsys, "compare", *flags, "--out", str(out))
+    assert code == 2
+    assert err.count("\n") == 1 and named in err and "too large" in err, err
+    assert not out.exists()
+
+
+def test_comparison_cost_is_the_sum_of_its_cells(monkeypatch: pytest.MonkeyPatch) -> None:
+    from scanvib.errors import ParameterError
+    from scanvib.sim.budget import run_cost
+    from scanvib.studies.compare import check_cost_of, scenarios
+
+    chosen = scenarios(short_base())
+    seconds = sum(run_cost(method_config(s.config, m))[1] for s in chosen for m in METHODS)
+    monkeypatch.setenv("SCANVIB_TIME_LIMIT", str(1.02 * seconds))
+    check_cost_of(chosen, list(METHODS))
+    monkeypatch.setenv("SCANVIB_TIME_LIMIT", str(0.98 * seconds))
+    with pytest.raises(ParameterError, match="the comparison"):
+        check_cost_of(chosen, list(METHODS))
