@@ -5,7 +5,7 @@ float32; its ``test_vectors`` program, compiled with ``gcc -O2``, replays the
 3000 recorded samples many times and reports ns per step (``clock()``, the
 replay loop included). The same samples then go through
 
-* ``scanvib.discrete.sampled.Controller.step`` (the Python object: one call per sample), and
+* ``scanvib.discrete.controller.Controller.step`` (the Python object: one call per sample), and
 * the compiled ``controller_step`` called in a loop inside numba,
 
 and the ratios to the float64 C step are printed. Each figure is the best of
@@ -33,39 +33,31 @@ from numba import njit
 
 from run import best  # the timer of bench/run.py (this folder is on sys.path)
 from scanvib.config.params import PRESETS
-from scanvib.discrete.sampled import (
-    CU,
-    N_CTRL,
-    N_HEALTH,
-    N_MEAS,
+from scanvib.discrete.controller import (
     Controller,
+    ControllerState,
     controller_step,
-    design_from_config,
+    new_state,
+    reset_state,
 )
+from scanvib.discrete.sampled import N_MEAS, DesignRecord, design_discrete
 from scanvib.export.c import export_c
 from scanvib.version import __version__
 
 
 @njit(cache=True)
 def _numba_replay(
-    samples: np.ndarray, passes: int, Ad: np.ndarray, Bd: np.ndarray, Cu: np.ndarray,
-    Du: np.ndarray, Fu: np.ndarray, h: float, u_max: float, rate_max: float, aw: bool,
-    spike: float, stuck: int, clip: np.ndarray, recover: int, monitor: bool, u0: float,
-    offsets: np.ndarray,
-) -> float:  # fmt: skip
-    c, health = np.zeros(N_CTRL), np.zeros(N_HEALTH)
-    m, tmp = np.zeros(N_MEAS), np.zeros(N_CTRL + N_MEAS)
+    samples: np.ndarray, passes: int, design: DesignRecord, state: ControllerState, u0: float
+) -> float:
+    m = np.zeros(N_MEAS)
     total = 0.0
     for _ in range(passes):
-        c[:] = 0.0
-        c[CU] = u0
-        health[:] = 0.0
+        reset_state(state, u0)
         u = u0
         for k in range(samples.shape[0]):
             for j in range(N_MEAS):
                 m[j] = samples[k, 1 + j]
-            u = controller_step(c, m, u, Ad, Bd, Cu, Du, Fu, h, u_max, rate_max, aw, spike,
-                                stuck, clip, recover, monitor, offsets, health, tmp)  # fmt: skip
+            u = controller_step(design, state, m, u)
             total += u
     return total
 
@@ -105,9 +97,9 @@ def run(passes: int, repeats: int) -> dict[str, Any]:
     with tempfile.TemporaryDirectory() as tmp:
         folders = {p: Path(tmp) / p for p in ("float64", "float32")}
         for precision, folder in folders.items():
-            _, vectors = export_c(config, 1000.0, folder, precision)
+            _, vectors = export_c(config, folder, sample_rate=1000.0, precision=precision)
         c_ns = {p: c_step_ns(f, passes, repeats) for p, f in folders.items()}
-    samples, d = vectors.data[:, :6], design_from_config(vectors.config)
+    samples, d = vectors.data[:, :6], design_discrete(vectors.config)
     n = samples.shape[0]
 
     def python_object() -> None:
@@ -116,9 +108,9 @@ def run(passes: int, repeats: int) -> dict[str, Any]:
         for _, vel, acc, head, command, _u in samples:
             ctrl.step(vel, acc, head, command)
 
-    args = (d.Ad, d.Bd, d.Cu, d.Du, d.Fu, d.period, d.u_max, d.rate_max, d.anti_windup,
-            d.spike, d.stuck, d.clip, d.recover, d.monitor, d.initial_u,
-            vectors.offsets)  # fmt: skip
+    state = new_state(d)
+    state.offsets[:] = vectors.offsets
+    args = (d.record(), state, d.initial_u)
     _numba_replay(samples, 1, *args)  # compile (or load from the cache) first
     py_ns = 1e9 * best(python_object, repeats) / n
     nb_ns = 1e9 * best(lambda: _numba_replay(samples, passes, *args), repeats) / (n * passes)

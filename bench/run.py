@@ -36,16 +36,19 @@ from scipy.integrate import solve_ivp
 
 from scanvib.config.params import PRESETS, Config
 from scanvib.io.files import write_json, write_text
-from scanvib.model.loop import COLUMNS, initial_state, pack
+from scanvib.model.loop import COLUMNS, initial_state, pack, pack_table
 from scanvib.model.loop import XS as XS_STATE
 from scanvib.sim.batch import RunTable, simulate_many
-from scanvib.sim.simulate import _rhs_array, rk4_kernel, simulate
+from scanvib.sim.simulate import loop_rates, rk4_kernel, run_record, simulate
 from scanvib.version import __version__
 
 HERE = Path(__file__).resolve().parent
 TARGET = 3e-5  # max |x̃_s error| / peak |x̃_s|
 XS = COLUMNS.index("rel_pos")  # output column of x̃_s (state index XS_STATE)
 SCANVIB = [sys.executable, "-m", "scanvib"]
+#: The parameter vector of bench/loop_rk4.c (its enum P_BT ... P_VD): fields of the record.
+C_PARAMS = ("bt_mt", "ct_mt", "ks_ms", "cs_ms", "d", "linear", "alpha", "beta", "T",
+            "feedforward", "passive", "passive_input", "omega", "xi", "speed")  # fmt: skip
 
 
 def best(fn: Callable[[], Any], repeats: int) -> float:
@@ -74,18 +77,18 @@ def machine() -> dict[str, Any]:
 
 def reference_xs(config: Config, t: np.ndarray) -> np.ndarray:
     """x̃_s(t) from DOP853 at rtol 1e-12 (atol 1e-15)."""
-    p = pack(config)
+    params = pack_table([config])
     sol = solve_ivp(
-        lambda _t, y: _rhs_array(y, p), (0.0, t[-1]), initial_state(p),
+        lambda _t, y: loop_rates(y, params), (0.0, t[-1]), initial_state(params[0]),
         method="DOP853", t_eval=t, rtol=1e-12, atol=1e-15,
     )  # fmt: skip
     return sol.y[XS_STATE]
 
 
 def rk45(config: Config, t: np.ndarray, rtol: float) -> tuple[np.ndarray, int]:
-    p = pack(config)
+    params = pack_table([config])
     sol = solve_ivp(
-        lambda _t, y: _rhs_array(y, p), (0.0, t[-1]), initial_state(p),
+        lambda _t, y: loop_rates(y, params), (0.0, t[-1]), initial_state(params[0]),
         method="RK45", t_eval=t, rtol=rtol, atol=1e-12,
     )  # fmt: skip
     return sol.y[XS_STATE], sol.nfev
@@ -150,13 +153,14 @@ def bench_c(dt: float, quick: bool) -> dict[str, Any]:
         exe = Path(tmp) / "loop_rk4"
         subprocess.run([gcc, "-O2", "-o", str(exe), str(HERE / "loop_rk4.c"), "-lm"], check=True)
         reps = 5 if quick else 30
-        args = [str(exe), repr(dt), str(sim.n_steps), str(reps), *map(repr, p.tolist())]
+        c_vector = [float(p[name]) for name in C_PARAMS]
+        args = [str(exe), repr(dt), str(sim.n_steps), str(reps), *map(repr, c_vector)]
         c_sec, c_xs, c_vel = map(
             float, subprocess.run(args, capture_output=True, text=True, check=True).stdout.split()
         )
-    y0 = initial_state(p)
-    out, _ = rk4_kernel(y0, p, dt, sim.n_steps, 1, sim.divergence_bound)
-    t_kernel = best(lambda: rk4_kernel(y0, p, dt, sim.n_steps, 1, sim.divergence_bound), reps)
+    y0, every_step = initial_state(p), run_record(config.with_values("simulation", save_every=1))
+    out, _ = rk4_kernel(y0, p, every_step)
+    t_kernel = best(lambda: rk4_kernel(y0, p, every_step), reps)
     k = 20
     batch = [config] * k
     simulate_many(batch[:1], parallel=False)

@@ -23,7 +23,7 @@ from scanvib.analysis.stability import closed_loop_poles, max_real_part
 from scanvib.config.params import PRESETS, Config
 from scanvib.discrete.baselines import pi_design
 from scanvib.discrete.sample_rate import check_sample_rate
-from scanvib.discrete.sampled import design_from_config
+from scanvib.discrete.sampled import design_discrete
 from scanvib.errors import (
     DIVERGED,
     OK,
@@ -186,7 +186,7 @@ def test_one_sample_rate_rule_for_simulate_and_export_c(tmp_path) -> None:  # ty
     with pytest.raises(ParameterError, match=expected):
         check_sample_rate(low)
     with pytest.raises(ParameterError, match=expected):
-        export_c(PAPER, 0.5, tmp_path / "c")
+        export_c(PAPER, tmp_path / "c", sample_rate=0.5)
     assert not (tmp_path / "c").exists()
     w_max = max(p.natural_frequency for p in closed_loop_poles(PAPER))
     assert pytest.approx(w_max / 0.6, abs=0.05) == 613.7  # the limit is ω_max/0.6
@@ -373,7 +373,7 @@ def test_readings_clipped_at_rest_repeat_without_a_stuck_alarm() -> None:
     """A head accelerometer saturated at rest reads its full scale, sample after sample."""
     mems = PRESETS["mems"].with_values("simulation", duration=1.5, window_start=0.5)
     clipped = mems.with_values("sensors", head_acc_range=0.3, head_acc_bias=0.5)
-    design = design_from_config(clipped)
+    design = design_discrete(clipped)
     assert design.stuck == 25 and design.clip[1] == pytest.approx(0.3, abs=1e-3)
     r = simulate_sampled(clipped, check_loop=False)
     head = r.samples[:, 3]

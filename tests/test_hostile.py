@@ -1824,7 +1824,7 @@ def test_harness_guard_stops_a_hang(cli: Cli, monkeypatch: pytest.MonkeyPatch) -
 
 
 def test_the_suite_has_at_least_140_cases(request: pytest.FixtureRequest) -> None:
-    items = [i for i in request.session.items if i.module is request.module]
+    items = [i for i in request.session.items if getattr(i, "module", None) is request.module]
     if len(items) < 50:  # a selection (-k, a single test) was run: nothing to count
         return
     assert len(items) >= 140, len(items)

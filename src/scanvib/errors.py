@@ -7,23 +7,83 @@ line on stderr and an exit status (2 for bad input, 3 for a run that failed).
 
 from __future__ import annotations
 
+__all__ = [
+    "DIVERGED",
+    "OK",
+    "REASON_NAMES",
+    "RUNAWAY",
+    "SAMPLED_UNSTABLE",
+    "SAMPLE_RATE",
+    "STEP",
+    "UNSTABLE",
+    "ConfigError",
+    "OutputError",
+    "ParameterError",
+    "RunFailedError",
+    "RunRefusedError",
+    "ScanvibError",
+    "SimulationError",
+    "diverged",
+]
+
 
 class ScanvibError(ValueError):
-    """Base class of every error scanvib raises on purpose."""
+    """Base class of every error scanvib raises on purpose.
+
+    Its message is one line that names the field or argument at fault and
+    what is allowed. ``exit_status`` is the command line's exit status for it.
+
+    Examples
+    --------
+    >>> from scanvib.config.params import Config
+    >>> try:
+    ...     Config().with_values("controller", beta=-1.0)
+    ... except ScanvibError as exc:
+    ...     print(type(exc).__name__, exc.exit_status, str(exc).split(";")[0])
+    ParameterError 2 controller.beta = -1.0 is out of range
+    """
 
     exit_status: int = 2
 
 
 class ParameterError(ScanvibError):
-    """A parameter is missing, of the wrong type, not finite or out of range."""
+    """A parameter is missing, of the wrong type, not finite or out of range.
+
+    Examples
+    --------
+    >>> from scanvib.config.params import Config
+    >>> Config().with_values("simulation", dt=0.0)
+    Traceback (most recent call last):
+    ...
+    scanvib.errors.ParameterError: simulation.dt = 0.0 is out of range; ...
+    """
 
 
 class ConfigError(ScanvibError):
-    """A configuration source (preset, TOML file, override) is unusable."""
+    """A configuration source (preset, TOML file, override) is unusable.
+
+    Examples
+    --------
+    >>> from scanvib.config.sources import load_config
+    >>> load_config(overrides={"controller.gamma": 1.0})
+    Traceback (most recent call last):
+    ...
+    scanvib.errors.ConfigError: unknown key controller.gamma; allowed in [controller]: ...
+    """
 
 
 class OutputError(ScanvibError):
-    """An output path cannot be written."""
+    """An output path cannot be written.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from scanvib.io.files import check_file_target
+    >>> check_file_target(tempfile.gettempdir())
+    Traceback (most recent call last):
+    ...
+    scanvib.errors.OutputError: output file '...' is a folder
+    """
 
 
 #: Reason codes of a failed run (``scanvib.sim.batch.BatchResult.reason``); 0: the run finished.
@@ -39,6 +99,12 @@ class SimulationError(ScanvibError):
     ----------
     time : float or None
         For a divergence, the simulated time at which it was detected, in s.
+
+    Examples
+    --------
+    >>> exc = diverged(1.25)
+    >>> exc.exit_status, exc.time
+    (3, 1.25)
     """
 
     exit_status = 3
@@ -49,7 +115,13 @@ class SimulationError(ScanvibError):
 
 
 def diverged(t: float) -> SimulationError:
-    """The divergence error of a run that left its bound at time ``t`` (s)."""
+    """The divergence error of a run that left its bound at time ``t`` (s).
+
+    Examples
+    --------
+    >>> str(diverged(0.5)).split(" (")[0]
+    'simulation diverged at t = 0.5 s'
+    """
     return SimulationError(
         f"simulation diverged at t = {t:.6g} s (a state left the divergence bound or became NaN)",
         time=t,
@@ -57,7 +129,14 @@ def diverged(t: float) -> SimulationError:
 
 
 class RunFailedError(SimulationError):
-    """A run that fails or would fail (exit 3); ``reason`` is a code of :data:`REASON_NAMES`."""
+    """A run that fails or would fail (exit 3); ``reason`` is a code of :data:`REASON_NAMES`.
+
+    Examples
+    --------
+    >>> exc = RunFailedError("the loop is unstable", time=0.0, reason=UNSTABLE)
+    >>> exc.exit_status, REASON_NAMES[exc.reason]
+    (3, 'unstable')
+    """
 
     def __init__(self, message: str, time: float, reason: int) -> None:
         super().__init__(message, time=time)
@@ -65,7 +144,16 @@ class RunFailedError(SimulationError):
 
 
 class RunRefusedError(ParameterError):
-    """A run refused for a setting that cannot work (exit 2); ``reason`` as for a failure."""
+    """A run refused for a setting that cannot work (exit 2); ``reason`` as for a failure.
+
+    Examples
+    --------
+    >>> from scanvib.config.params import PRESETS
+    >>> from scanvib.sim.preflight import preflight
+    >>> exc = preflight(PRESETS["paper"].with_values("controller", sample_rate=0.5))
+    >>> type(exc).__name__, exc.exit_status, REASON_NAMES[exc.reason]
+    ('RunRefusedError', 2, 'sample_rate')
+    """
 
     def __init__(self, message: str, reason: int) -> None:
         super().__init__(message)

@@ -2,16 +2,15 @@
 
 from __future__ import annotations
 
-import importlib
-
+import control
 import numpy as np
 import pytest
 
-from scanvib.analysis.interop import to_statespace
+from scanvib.analysis.interop import as_statespace, to_statespace
 from scanvib.analysis.stability import stability_margins
 from scanvib.config.params import Config
-from scanvib.errors import ScanvibError
-from scanvib.model.linear import model
+from scanvib.errors import ParameterError
+from scanvib.model.linear import loop_gain_model, model
 
 DESIGNS = [Config(), Config().with_values("controller", alpha=500.0, feedforward=True)]
 
@@ -19,7 +18,6 @@ DESIGNS = [Config(), Config().with_values("controller", alpha=500.0, feedforward
 @pytest.mark.parametrize("config", DESIGNS)
 @pytest.mark.parametrize("which", ["closed", "plant", "controller"])
 def test_python_control_poles_equal_ours(config: Config, which: str) -> None:
-    control = pytest.importorskip("control")
     sys = to_statespace(config, which)
     assert isinstance(sys, control.StateSpace)
     ours = model(config, which)
@@ -38,7 +36,6 @@ def test_python_control_poles_equal_ours(config: Config, which: str) -> None:
 
 @pytest.mark.parametrize("config", DESIGNS)
 def test_python_control_margins_equal_ours(config: Config) -> None:
-    control = pytest.importorskip("control")
     gm, pm, _sm, wpc, wgc, _ws = control.stability_margins(to_statespace(config, "loop"))
     ours = stability_margins(config)
     assert ours.phase_margin == pytest.approx(pm, rel=1e-8)
@@ -50,14 +47,19 @@ def test_python_control_margins_equal_ours(config: Config) -> None:
         assert ours.gain_margin == np.inf
 
 
-def test_missing_python_control_is_a_clear_error(monkeypatch: pytest.MonkeyPatch) -> None:
-    real = importlib.import_module
+def test_the_loop_keeps_its_signal_names_and_matrices() -> None:
+    lg = loop_gain_model(Config())
+    sys = to_statespace(Config(), "loop")
+    assert sys.name == "scanvib_loop"
+    assert list(sys.state_labels) == list(lg.states)
+    assert (list(sys.input_labels), list(sys.output_labels)) == (["u_injected"], ["loop_return"])
+    for ours, theirs in ((lg.A, sys.A), (lg.B, sys.B), (lg.C, sys.C), (lg.D, sys.D)):
+        np.testing.assert_array_equal(np.asarray(theirs), ours)
+    assert as_statespace(lg).name != sys.name  # unnamed: python-control numbers it
 
-    def fake(name: str, *args: object, **kw: object) -> object:
-        if name == "control":
-            raise ImportError("No module named 'control'")
-        return real(name, *args, **kw)
 
-    monkeypatch.setattr(importlib, "import_module", fake)
-    with pytest.raises(ScanvibError, match=r"scanvib\[control\]"):
-        to_statespace(Config())
+def test_unknown_models_are_refused_naming_the_allowed_ones() -> None:
+    with pytest.raises(ParameterError, match=r"which = 'open'.*closed, plant, controller, loop"):
+        to_statespace(Config(), "open")
+    with pytest.raises(ParameterError, match="passive"):
+        to_statespace(Config().with_values("controller", kind="passive"), "loop")

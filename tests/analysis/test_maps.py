@@ -8,10 +8,10 @@ import pytest
 from scanvib.analysis.maps import (
     grid_from_values,
     make_grid,
-    parse_grid,
     stability_boundary,
     stability_map,
 )
+from scanvib.cli.parsing import parse_map_grid
 from scanvib.config.params import Config
 from scanvib.errors import ParameterError, SimulationError
 from scanvib.model.linear import closed_loop_model
@@ -41,7 +41,7 @@ def test_bad_grids_give_one_line_errors_naming_field_value_and_range(
     name: str, text: str, words: list[str]
 ) -> None:
     with pytest.raises(ParameterError) as info:
-        parse_grid(name, text)
+        parse_map_grid(name, text)
     msg = str(info.value)
     assert "\n" not in msg
     for w in words:
@@ -49,8 +49,8 @@ def test_bad_grids_give_one_line_errors_naming_field_value_and_range(
 
 
 def test_grid_values() -> None:
-    np.testing.assert_allclose(parse_grid("alpha", "0:100:5").values, [0, 25, 50, 75, 100])
-    g = parse_grid("T", "0.01:1:3:log")
+    np.testing.assert_allclose(parse_map_grid("alpha", "0:100:5").values, [0, 25, 50, 75, 100])
+    g = parse_map_grid("T", "0.01:1:3:log")
     assert g.log
     np.testing.assert_allclose(g.values, [0.01, 0.1, 1.0])
     assert make_grid("beta", 160, 160, 1).values.tolist() == [160.0]
@@ -63,7 +63,7 @@ def test_grid_values() -> None:
 
 
 def test_map_values_are_the_pole_maxima_at_each_point() -> None:
-    x, y = parse_grid("alpha", "0:600:4"), parse_grid("T", "0.01:0.3:3:log")
+    x, y = parse_map_grid("alpha", "0:600:4"), parse_map_grid("T", "0.01:0.3:3:log")
     m = stability_map(PAPER, x, y)
     assert m.max_real.shape == (3, 4)
     for j, T in enumerate(y.values):
@@ -91,7 +91,7 @@ def _growth_rate(t: np.ndarray, x: np.ndarray, t0: float, t1: float, width: floa
 
 
 def test_unstable_map_points_diverge_in_a_linear_simulation() -> None:
-    grid_a, grid_t = parse_grid("alpha", "60:400:2"), parse_grid("T", "0.01:0.1:2:log")
+    grid_a, grid_t = parse_map_grid("alpha", "60:400:2"), parse_map_grid("T", "0.01:0.1:2:log")
     m = stability_map(PAPER, grid_a, grid_t)
     j, i = np.unravel_index(np.argmax(m.max_real), m.max_real.shape)
     assert m.max_real[j, i] > 1.0  # (α = 400, T = 0.01): clearly unstable
@@ -109,7 +109,9 @@ def test_unstable_map_points_diverge_in_a_linear_simulation() -> None:
 
 
 def test_weakly_unstable_alpha_beta_point_grows_at_the_predicted_rate() -> None:
-    m = stability_map(PAPER, parse_grid("alpha", "1000:1000:1"), parse_grid("beta", "160:160:1"))
+    m = stability_map(
+        PAPER, parse_map_grid("alpha", "1000:1000:1"), parse_map_grid("beta", "160:160:1")
+    )
     sigma = float(m.max_real[0, 0])
     assert 0.2 < sigma < 2.0
     res = simulate(  # an instability study: past the simulator's pre-run check
@@ -121,7 +123,7 @@ def test_weakly_unstable_alpha_beta_point_grows_at_the_predicted_rate() -> None:
 
 
 def test_stable_map_point_converges_in_a_linear_simulation() -> None:
-    m = stability_map(PAPER, parse_grid("alpha", "60:60:1"), parse_grid("T", "0.1:0.1:1"))
+    m = stability_map(PAPER, parse_map_grid("alpha", "60:60:1"), parse_map_grid("T", "0.1:0.1:1"))
     assert m.max_real[0, 0] < 0
     res = simulate(_linear(PAPER, 4.0))
     t, acc = res.t, res["rel_acc"]
@@ -159,7 +161,7 @@ def test_grids_beyond_what_the_model_and_a_log_axis_hold_are_refused(
 ) -> None:
     """Such grids used to end in an OverflowError inside numpy or matplotlib."""
     with pytest.raises(ParameterError, match=message.replace("+", r"\+")):
-        parse_grid(name, text)
+        parse_map_grid(name, text)
     with pytest.raises(ParameterError, match="out of range"):
         grid_from_values(name, [1.0, 1e12])
 
@@ -169,5 +171,7 @@ def test_widest_allowed_grid_maps_without_raw_warnings() -> None:
 
     with warnings.catch_warnings():
         warnings.simplefilter("error")
-        m = stability_map(PAPER, parse_grid("alpha", "0:1e9:3"), parse_grid("T", "1e-9:1e9:3:log"))
+        m = stability_map(
+            PAPER, parse_map_grid("alpha", "0:1e9:3"), parse_map_grid("T", "1e-9:1e9:3:log")
+        )
     assert m.max_real.shape == (3, 3)

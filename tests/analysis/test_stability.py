@@ -224,3 +224,47 @@ def test_finite_gain_margin_is_where_scaling_the_loop_destabilises_it() -> None:
     assert max_re(m.gain_margin * 0.999) < 0.0 < max_re(m.gain_margin * 1.001)
     Lc = loop_gain_formula(FINITE_GM, np.array([1j * m.gain_crossover]))[0]
     assert abs(Lc) == pytest.approx(1.0, abs=1e-10)
+
+
+#: An unstable design whose only phase crossover lies inside one step of the default grid: a
+#: lightly damped head mode (c_s/m_s = 0.02 1/s) turns the phase of L through −180° and back
+#: within 0.02 rad/s, while the grid steps 0.18 rad/s there.
+NARROW = (
+    Config()
+    .with_values("plant", bt_mt=3.6, ct_mt=0.84, ks_ms=1980.0, cs_ms=0.02)
+    .with_values("controller", alpha=1342.0, T=1.5e-4, beta=130.0)
+)
+
+
+def test_a_phase_crossover_between_grid_points_is_found() -> None:
+    w = np.logspace(-2, 5, 4001)  # the default search grid
+    Lw = loop_gain_formula(NARROW, 1j * w)
+    # On the grid, Im L never changes sign where Re L < 0: a grid search sees no crossover.
+    flips = np.nonzero(np.sign(Lw.imag[:-1]) != np.sign(Lw.imag[1:]))[0]
+    assert not np.any(Lw.real[flips] < 0.0)
+    m = stability_margins(NARROW)
+    assert len(m.all_phase_crossovers) == 1
+    L = loop_gain_formula(NARROW, np.array([1j * m.phase_crossover]))[0]
+    assert abs(L.imag) <= 1e-9 * abs(L) and L.real < 0.0
+    assert m.gain_margin == pytest.approx(1.0 / abs(L), rel=1e-9)
+    # The margin is real: scaled by it, the broken loop closes on the imaginary axis, and the
+    # design itself (gain 1 > GM) is unstable, which the poles confirm.
+    lg = loop_gain_model(NARROW)
+
+    def max_re(k: float) -> float:
+        return float(np.max(np.linalg.eigvals(lg.A - k * lg.B @ lg.C).real))
+
+    assert max_re(m.gain_margin * 0.999) < 0.0 < max_re(m.gain_margin * 1.001)
+    assert m.gain_margin < 1.0 and not is_stable(NARROW)
+
+
+def test_modulus_margin_is_the_minimum_between_grid_points() -> None:
+    m = stability_margins(FINITE_GM)
+    w = np.logspace(-2, 5, 4001)
+    grid = np.abs(1.0 + loop_gain_formula(FINITE_GM, 1j * w))
+    assert m.modulus_margin <= grid.min()
+    # A dense search around the reported frequency finds no smaller distance from −1.
+    near = np.linspace(0.99, 1.01, 200001) * m.modulus_frequency
+    dense = np.abs(1.0 + loop_gain_formula(FINITE_GM, 1j * near))
+    assert m.modulus_margin == pytest.approx(dense.min(), rel=1e-9)
+    assert m.modulus_margin < grid.min() * (1.0 - 1e-3)  # the grid alone misses it by > 0.1 %

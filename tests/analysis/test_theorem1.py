@@ -11,11 +11,10 @@ from scipy.integrate import solve_ivp
 from scanvib.analysis.stability import is_stable
 from scanvib.analysis.theorem1 import (
     error_system,
-    parse_beta_range,
-    parse_weight,
     solve_lyapunov,
     theorem1,
 )
+from scanvib.cli.parsing import parse_beta_range, parse_weight
 from scanvib.config.params import Config
 from scanvib.errors import ParameterError
 from scanvib.model import loop

@@ -6,8 +6,18 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from scanvib.config.params import Config
-from scanvib.discrete.sampled import CU, Controller, continuous_matrices, design
+from scanvib.config.params import PRESETS, Config
+from scanvib.discrete.controller import Controller
+from scanvib.discrete.sampled import (
+    CU,
+    N_CTRL,
+    N_MEAS,
+    DiscreteDesign,
+    continuous_matrices,
+    design,
+    design_discrete,
+    zoh,
+)
 from scanvib.sim.hybrid import simulate_sampled
 from scanvib.sim.metrics import compute_metrics
 from scanvib.sim.simulate import simulate
@@ -161,3 +171,35 @@ def test_passive_reads_no_sensor_and_follows_the_command(paper: Config) -> None:
     assert ctrl.step(float("nan"), 5.0, float("inf"), 0.05) == pytest.approx(29.2)
     assert not ctrl.fault
     assert ctrl.step(0.0, 0.0, 0.0, -0.025) == pytest.approx(-14.6)
+
+
+@pytest.mark.parametrize("h", [1e-4, 1e-3, 1.0 / 613.7, 0.02])
+def test_zoh_is_scipys_cont2discrete_to_the_bit(paper: Config, h: float) -> None:
+    from scipy.signal import cont2discrete
+
+    for config in (paper, paper.with_values("controller", offset_tracking=0.4, feedforward=True)):
+        A, B = continuous_matrices(config)
+        Ad, Bd = zoh(A, B, h)
+        ref = cont2discrete((A, B, np.eye(A.shape[0]), np.zeros(B.shape)), h, method="zoh")
+        assert Ad.tobytes() == np.ascontiguousarray(ref[0]).tobytes()
+        assert Bd.tobytes() == np.ascontiguousarray(ref[1]).tobytes()
+
+
+def test_discrete_design_shapes_and_its_record() -> None:
+    d = design_discrete(PRESETS["mems"])
+    assert d.Ad.shape == (N_CTRL, N_CTRL) == (6, 6) and d.Bd.shape == (N_CTRL, N_MEAS) == (6, 4)
+    rec = d.record()
+    assert rec.h == d.period and rec.stuck == d.stuck and rec.monitor is True
+    for name in ("Ad", "Bd", "Cu", "Du", "Fu", "clip"):
+        assert np.array_equal(getattr(rec, name), getattr(d, name)), name
+    # Any array-like design becomes the same record types (one compiled step for all).
+    odd = DiscreteDesign(
+        Ad=np.asfortranarray(d.Ad), Bd=d.Bd.tolist(), Cu=d.Cu.astype(np.float32),
+        period=d.period, clip=[5, 5], stuck=np.int32(4),
+    )  # fmt: skip
+    a, b = d.record(), odd.record()
+    for x, y in zip(a, b, strict=True):
+        assert type(x) is type(y)
+        if isinstance(x, np.ndarray):
+            assert x.dtype == y.dtype == np.float64 and x.shape == y.shape
+            assert x.flags.c_contiguous and y.flags.c_contiguous

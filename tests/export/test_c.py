@@ -14,7 +14,8 @@ import pytest
 
 from scanvib.cli import main
 from scanvib.config.params import PRESETS
-from scanvib.discrete.sampled import Controller, design_from_config
+from scanvib.discrete.controller import Controller
+from scanvib.discrete.sampled import design_discrete
 from scanvib.export.c import PRECISIONS, VECTOR_COLUMNS, export_c
 
 GCC = shutil.which("gcc")
@@ -63,7 +64,7 @@ def exports(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     out = {}
     for name in PRECISIONS:
         out[name] = tmp_path_factory.mktemp(name) / "ctrl"
-        export_c(PRESETS["mems"], 1000.0, out[name], name)
+        export_c(PRESETS["mems"], out[name], sample_rate=1000.0, precision=name)
     return out
 
 
@@ -112,7 +113,7 @@ def test_a_changed_parameter_changes_the_constants_and_fails_the_old_vectors(
 ) -> None:
     old = exports["float64"]
     new = tmp_path / "beta170"
-    export_c(PRESETS["mems"].with_values("controller", beta=170.0), 1000.0, new)
+    export_c(PRESETS["mems"].with_values("controller", beta=170.0), new, sample_rate=1000.0)
     table = re.compile(r"static const scanvib_real AD\[6\]\[6\] = \{.*?\};", re.S)
     old_ad = table.search((old / "scanvib_ctrl.c").read_text())
     new_ad = table.search((new / "scanvib_ctrl.c").read_text())
@@ -139,7 +140,7 @@ def test_vectors_hold_saturation_and_a_flagged_fault(exports: dict[str, Path]) -
     assert fault[:k0].max() == 0 and fault[k0] == 1 and t[k0] == pytest.approx(fault_start)
     assert np.count_nonzero(offsets) == 2  # the MEMS offsets were calibrated and are used
     # The vectors replay through the Python Controller, bit for bit (one implementation).
-    ctrl = Controller(design_from_config(PRESETS["mems"].with_values("actuator", u_max=u_max)))
+    ctrl = Controller(design_discrete(PRESETS["mems"].with_values("actuator", u_max=u_max)))
     ctrl.offsets[:] = offsets
     for row in data:
         assert ctrl.step(*row[1:5]) == row[5] and ctrl.fault == row[6]
@@ -205,7 +206,7 @@ def test_c_calibrate_matches_controller_calibrate(exports: dict[str, Path]) -> N
                    check=True)  # fmt: skip
     c_offsets = [float(x) for x in subprocess.run([str(exe)], capture_output=True, text=True,
                                                   check=True).stdout.split()]  # fmt: skip
-    ctrl = Controller(design_from_config(PRESETS["mems"]))
+    ctrl = Controller(design_discrete(PRESETS["mems"]))
     ctrl.calibrate(drive, head)
     ctrl.calibrate([np.nan], [np.nan])  # no finite reading: the offsets stay
     assert c_offsets == pytest.approx(list(ctrl.offsets), rel=1e-14)
@@ -228,7 +229,7 @@ def test_c_step_survives_a_nan_command_like_python(exports: dict[str, Path]) -> 
                    cwd=folder, check=True)  # fmt: skip
     u_c, flag_c = subprocess.run([str(exe)], capture_output=True, text=True,
                                  check=True).stdout.split()  # fmt: skip
-    ctrl = Controller(design_from_config(PRESETS["mems"]))
+    ctrl = Controller(design_discrete(PRESETS["mems"]))
     for k in range(40):
         u = ctrl.step(0.0, 0.0, 0.0, float("nan") if k == 20 else 0.06)
     assert np.isfinite(u) and float(u_c) == u and int(flag_c) == int(ctrl.fault)

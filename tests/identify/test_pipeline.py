@@ -329,3 +329,23 @@ def test_identification_size_is_checked_before_work(monkeypatch: pytest.MonkeyPa
     assert time.perf_counter() - start < 1.0
     assert str(info.value).startswith("identify on 2 log(s) of 10000 samples in all is too large")
     assert "allowed: at most" in str(info.value)
+
+
+def test_progress_bar_names_the_stages_and_counts_the_evaluations(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    plant = {"ks_ms": 900.0, "cs_ms": 2.0, "d": 0.5, "bt_mt": 0.7, "ct_mt": 0.9}
+    rig_200 = Config().with_values("plant", **plant).with_values("controller", sample_rate=200.0)
+    plan = make_plan(rig_200, u_max=4.0, speed_max=0.1, duration=13.2)
+    log = log_from_samples(play(rig_200, plan.t, plan.u).samples)
+    quiet = identify([log], Config(), max_nfev=2)
+    assert capsys.readouterr().err == ""  # auto: stderr is not a terminal under pytest
+    shown = identify([log], Config(), max_nfev=2, progress=True)
+    err = capsys.readouterr().err
+    for stage in ("stage 1: drive, Eq. (1)", "stages 2-3: spring mode and dead zone",
+                  "stage 4: refinement", "free runs of the fitted plant"):  # fmt: skip
+        assert f", {stage}]" in err, stage
+    # One tick per residual evaluation: the starting point (stage 3 found d), then the fit's.
+    total = 1 + 2
+    assert f"/{total} [" in err and shown.fit.iterations <= 2
+    assert shown.summary() == quiet.summary()  # the bar changes nothing

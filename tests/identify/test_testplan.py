@@ -10,10 +10,11 @@ import numpy as np
 import pytest
 
 from scanvib.cli import _cmd_simulate, build_parser, main
+from scanvib.cli.parsing import parse_band
 from scanvib.config.params import PRESETS, SensorParams
 from scanvib.errors import ParameterError
 from scanvib.identify.logs import LOG_COLUMNS, read_log
-from scanvib.identify.testplan import TestPlan, make_plan, mls, parse_band, predict_speed
+from scanvib.identify.testplan import TestPlan, make_plan, mls, predict_speed
 from scanvib.sim.hybrid import SAMPLE_COLUMNS
 from scanvib.sim.openloop import hold_resample, input_config, open_loop_design, play
 

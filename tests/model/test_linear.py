@@ -80,10 +80,10 @@ def test_disturbance_column_equals_sensitivity_to_dead_zone_width() -> None:
 
     def at_d(d: float) -> np.ndarray:
         q = p.copy()
-        q[loop.P_D] = d
+        q["d"] = d
         return rhs_vec(y, q)
 
-    dd = (at_d(p[loop.P_D] + h) - at_d(p[loop.P_D] - h)) / (2.0 * h)
+    dd = (at_d(p["d"] + h) - at_d(p["d"] - h)) / (2.0 * h)
     m = closed_loop_model(config)
     np.testing.assert_allclose(m.B[:, m.input_index("disturbance")], -dd[CLOSED_IDX], atol=1e-9)
 

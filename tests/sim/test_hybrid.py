@@ -122,13 +122,14 @@ def test_raster_job_returns_to_the_start(paper: Config) -> None:
 
 def test_recorded_samples_replay_exactly_through_the_controller_object(mems: Config) -> None:
     """One implementation: the Controller object reproduces the simulator's inputs bit for bit."""
-    from scanvib.discrete.sampled import Controller, design_from_config
+    from scanvib.discrete.controller import Controller
+    from scanvib.discrete.sampled import design_discrete
     from scanvib.rig import sensors
 
     config = mems.with_values("surface", profile="random").with_values("actuator", u_max=0.6)
     config = config.with_values("faults", kind="spike", signal="head_acc", start=1.2)
     r = simulate_sampled(config)
-    ctrl = Controller(design_from_config(config))
+    ctrl = Controller(design_discrete(config))
     c = config.controller
     ctrl.offsets[:] = sensors.build(config.sensors, c.sample_rate, 3.0).offsets
     flagged = 0
@@ -136,3 +137,16 @@ def test_recorded_samples_replay_exactly_through_the_controller_object(mems: Con
         assert ctrl.step(vel, acc, head, command) == u, t
         flagged += ctrl.fault
     assert flagged > 0 and np.max(np.abs(r.samples[:, 5])) == pytest.approx(0.6)
+
+
+def test_the_kernel_keeps_every_nth_substep_row_and_the_last(mems: Config) -> None:
+    short = mems.with_values("simulation", duration=0.5, window_start=0.2)
+    short = short.with_values("faults", kind="spike", signal="head_acc", start=0.1)
+    every = simulate_sampled(short)
+    sparse = simulate_sampled(short.with_values("simulation", save_every=7))
+    n = every.data.shape[0]  # all sub-step rows and the final one
+    assert n == 500 * 10 + 1
+    keep = sorted(set(range(0, n, 7)) | {n - 1})
+    assert sparse.data.tobytes() == every.data[keep].tobytes()
+    assert sparse.fault.tobytes() == every.fault[keep].tobytes() and every.fault.any()
+    assert sparse.samples.tobytes() == every.samples.tobytes()

@@ -250,3 +250,28 @@ def test_experiment_cost_counts_three_runs_a_further_plate(monkeypatch: pytest.M
     monkeypatch.setenv("SCANVIB_TIME_LIMIT", str(0.98 * seconds))
     with pytest.raises(ParameterError, match="seeds = 10"):
         check_options(base, 10)
+
+
+def test_progress_bar_counts_the_runs_and_the_seed_spread(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import scanvib.studies.experiment as study_module
+
+    base = build("mems", None, SHORT, [], EXPERIMENT_DEFAULTS)
+    runs = study_module.experiment_runs(base)
+    monkeypatch.setattr(study_module, "simulate", lambda c: c)
+    monkeypatch.setattr(study_module, "compute_metrics", lambda r: {"vib_rms": 1.0})
+    monkeypatch.setattr(study_module, "extra_metrics", lambda r: {})
+    spread_runs: list[object] = []
+    monkeypatch.setattr(study_module, "_vib_rms", lambda c: spread_runs.append(c) or 1.0)
+    run_experiment(base, seeds=3)
+    assert capsys.readouterr().err == ""  # auto: not a terminal
+    run_experiment(base, seeds=3, progress=True)
+    total = len(runs) + 3 * 2  # three runs on each of the two further plates
+    err = capsys.readouterr().err
+    assert f"experiment:   0%|          | 0/{total}" in err
+    assert all(f", {r.name}]" in err for r in runs) and "(plate 3 of 3)]" in err
+    said: list[str] = []
+    run_experiment(base, seeds=3, progress=said.append)
+    assert said == [r.name for r in runs] + ["seed spread (3 plates)"]
+    assert len(spread_runs) == 3 * 6

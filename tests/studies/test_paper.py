@@ -175,3 +175,25 @@ def test_study_cost_is_the_sum_of_its_runs(paper: Config, monkeypatch: pytest.Mo
     monkeypatch.setenv("SCANVIB_TIME_LIMIT", str(0.98 * seconds))
     with pytest.raises(ParameterError, match="the paper study"):
         check_study(paper)
+
+
+def test_progress_bar_counts_the_runs(
+    paper: Config, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import scanvib.studies.paper as study_module
+
+    simulated: list[str] = []
+    monkeypatch.setattr(study_module, "simulate", lambda c: simulated.append(c) or c)
+    monkeypatch.setattr(study_module, "compute_metrics", lambda r: {})
+    monkeypatch.setattr(study_module, "check_claims", lambda results, metrics: [])
+    names = [r.name for r in study_module.paper_runs(paper)]
+    run_study(paper)
+    assert capsys.readouterr().err == ""  # auto: not a terminal
+    run_study(paper, progress=True)
+    err = capsys.readouterr().err
+    assert f"paper study:   0%|          | 0/{len(names)}" in err
+    assert all(f", {name}]" in err for name in names)  # the bar names the run being computed
+    said: list[str] = []
+    run_study(paper, progress=said.append)
+    assert said == names and len(simulated) == 3 * len(names)
+    assert capsys.readouterr().err == ""

@@ -126,14 +126,14 @@ def test_fraction_stable_matches_a_recount_of_the_table(  # type: ignore[no-unty
 
 def test_a_far_mismatched_loop_is_flagged_unstable(base) -> None:  # type: ignore[no-untyped-def]
     # b_t/m_t at 4 × the design: the loop limit-cycles against the saturation.
-    from scanvib.discrete.sampled import design_from_config
+    from scanvib.discrete.sampled import design_discrete
     from scanvib.sim.hybrid import simulate_sampled
 
     nominal = compute_metrics(simulate(base))["vib_rms"]
     plant = dataclasses.replace(base.plant, bt_mt=4 * 0.55)
     # Run anyway (past the simulator's pre-run check), it vibrates far above the nominal ...
     truth = dataclasses.replace(base, plant=plant)
-    far = simulate_sampled(truth, design=design_from_config(base), check_loop=False)
+    far = simulate_sampled(truth, design=design_discrete(base), check_loop=False)
     assert compute_metrics(far)["vib_rms"] > 3.0 * nominal
     # ... and the study takes it as a failed run: refused as unstable before it starts.
     result, failed_at = simulate_mismatched(base, plant)
@@ -294,3 +294,18 @@ def test_study_where_every_run_failed_writes_without_raw_warnings(base, tmp_path
     assert all(p.exists() for p in written)
     assert summary(study)["diverged"] == 4
     assert "4 failed" in (tmp_path / "r" / "report.md").read_text(encoding="utf-8")
+
+
+def test_progress_bar_counts_the_nominal_run_and_every_draw(
+    base, capsys: pytest.CaptureFixture[str]
+) -> None:  # type: ignore[no-untyped-def]
+    run_robustness(base, runs=2, spread=0.1, seed=1, workers=1)
+    assert capsys.readouterr().err == ""  # auto: stderr is not a terminal under pytest
+    run_robustness(base, runs=2, spread=0.1, seed=1, workers=1, progress=True)
+    err = capsys.readouterr().err
+    assert "robustness:   0%|          | 0/3" in err
+    assert ", nominal run]" in err and ", 2 runs on 1 process]" in err
+    said: list[str] = []
+    run_robustness(base, runs=2, spread=0.1, seed=1, workers=1, progress=said.append)
+    assert said == ["nominal run", "2 runs on 1 process"]
+    assert capsys.readouterr().err == ""

@@ -17,7 +17,7 @@ from scanvib.cli import main
 from scanvib.config.params import Config
 from scanvib.sim.metrics import METRIC_NAMES, compute_metrics
 from scanvib.sim.simulate import simulate
-from scanvib.tuning.sweep import Progress, run_sweep
+from scanvib.tuning.sweep import run_sweep, sweep_bar
 
 #: A cheap run: 0.3 s at a 0.5 ms step, window from 0.1 s.
 FAST = ["--duration", "0.3", "--dt", "5e-4", "--set", "simulation.window_start=0.1"]
@@ -289,18 +289,41 @@ def test_bad_samples_files(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
         assert not out.exists()
 
 
-def test_progress_bar_only_on_a_terminal() -> None:
+def test_progress_bar_only_on_a_terminal(monkeypatch: pytest.MonkeyPatch) -> None:
     class Terminal(io.StringIO):
         def isatty(self) -> bool:
             return True
 
+    monkeypatch.delenv("CI", raising=False)  # the terminal rule; CI turns bars off (below)
     tty, pipe = Terminal(), io.StringIO()
     for stream in (tty, pipe):
-        bar = Progress(10, 0, stream)
+        bar = sweep_bar(10, 0, file=stream)
         bar.update(4)
         bar.close()
     assert "4/10 runs" in tty.getvalue() and tty.getvalue().endswith("\n")
     assert pipe.getvalue() == ""
+    monkeypatch.setenv("CI", "true")
+    ci = Terminal()
+    with sweep_bar(10, 0, file=ci) as bar:
+        bar.update(4)
+    assert ci.getvalue() == ""
+
+
+def test_resumed_sweep_bar_starts_at_the_finished_runs() -> None:
+    forced = io.StringIO()
+    with sweep_bar(10, 6, enabled=True, file=forced) as bar:
+        bar.update(4)
+    assert "6/10 runs" in forced.getvalue() and "10/10 runs" in forced.getvalue()
+
+
+def test_auto_progress_writes_nothing_to_a_captured_stderr(
+    paper: Config, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run_sweep(fast(paper), tmp_path / "s.csv", grid=["controller.beta=5,10"], chunk_size=1)
+    assert capsys.readouterr().err == ""
+    run_sweep(fast(paper), tmp_path / "t.csv", grid=["controller.beta=5,10"], chunk_size=1,
+              progress=True)  # fmt: skip
+    assert "2/2 runs" in capsys.readouterr().err
 
 
 def test_default_path_imports_neither_dask_nor_pyarrow(tmp_path: Path) -> None:

@@ -132,7 +132,8 @@ def test_speed_limit_holds_in_the_worst_case_over_perturbed_plants(tmp_path: Pat
 
 
 def test_each_design_is_judged_by_its_worst_plant() -> None:
-    from scanvib.tuning.tune import Evaluator, TuneSpec, parse_perturbation
+    from scanvib.cli.parsing import parse_perturbation
+    from scanvib.tuning.tune import Evaluator, TuneSpec
 
     base = short(PRESETS["paper"])
     # Doubled drive damping gives the largest u and speed error, the softer

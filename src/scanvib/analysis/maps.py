@@ -6,10 +6,12 @@ built and max Re(p) over its poles is recorded, in 1/s. A point is stable iff
 that value is negative. The default grids bracket the paper's design
 (α = 60 1/s, T = 0.1 s, β = 160 1/s) and reach the regions where it fails.
 
-A grid is written ``start:stop:count`` (linear) or ``start:stop:count:log``
-(geometric). It is validated before any computation: at least one point,
-finite ends, start < stop (start = stop only for a single point), and every
-value inside the parameter's allowed range (α ≥ 0, β > 0, T > 0).
+A grid is linear or geometric from start to stop (:func:`make_grid`; on the
+command line ``start:stop:count`` or ``start:stop:count:log``), or explicit
+values (:func:`grid_from_values`). It is validated before any computation: at
+least one point, finite ends, start < stop (start = stop only for a single
+point), and every value inside the parameter's allowed range (α ≥ 0, β > 0,
+T > 0).
 """
 
 from __future__ import annotations
@@ -24,6 +26,23 @@ from scanvib.analysis.stability import max_real_part
 from scanvib.config.params import Config, coerce_value, section_fields
 from scanvib.errors import ParameterError
 
+__all__ = [
+    "BOUNDARY_LIMITS",
+    "DEFAULT_GRIDS",
+    "GRID_FIELDS",
+    "MAX_POINTS",
+    "MAX_VALUE",
+    "MIN_LOG_START",
+    "Grid",
+    "StabilityMap",
+    "default_grids",
+    "grid_from_values",
+    "make_grid",
+    "stability_boundaries",
+    "stability_boundary",
+    "stability_map",
+]
+
 #: Grid names → controller fields.
 GRID_FIELDS = ("alpha", "T", "beta")
 #: Largest number of points per axis.
@@ -32,8 +51,18 @@ MAX_POINTS = 400
 #: model holds β², 1/T² and the like, and a log axis over more decades than
 #: this cannot be drawn.
 MAX_VALUE, MIN_LOG_START = 1e9, 1e-9
-#: Default grids, as CLI text.
-DEFAULT_GRIDS = {"alpha": "0:1000:51", "T": "0.005:0.5:46:log", "beta": "1:1000:46:log"}
+#: Search limits of the distance to instability along each gain (1/s, s, 1/s).
+BOUNDARY_LIMITS: dict[str, tuple[float, float]] = {
+    "alpha": (0.0, 1e5),
+    "T": (1e-5, 1e3),
+    "beta": (1e-3, 1e6),
+}
+#: Default grids: name → (start, stop, count, log), α and β in 1/s, T in s.
+DEFAULT_GRIDS: dict[str, tuple[float, float, int, bool]] = {
+    "alpha": (0.0, 1000.0, 51, False),
+    "T": (0.005, 0.5, 46, True),
+    "beta": (1.0, 1000.0, 46, True),
+}
 
 
 @dataclass(frozen=True)
@@ -114,15 +143,16 @@ def make_grid(name: str, start: Any, stop: Any, count: Any, log: bool = False) -
     return Grid(name, values, log)
 
 
-def parse_grid(name: str, text: str) -> Grid:
-    """Parse ``start:stop:count`` or ``start:stop:count:log`` (see :func:`make_grid`)."""
-    parts = str(text).split(":")
-    log = len(parts) == 4 and parts[3].strip().lower() == "log"
-    if len(parts) not in (3, 4) or (len(parts) == 4 and not log):
-        raise ParameterError(
-            f"{name} grid {text!r} is invalid; allowed: start:stop:count or start:stop:count:log"
-        )
-    return make_grid(name, parts[0].strip(), parts[1].strip(), parts[2].strip(), log)
+def default_grids() -> dict[str, Grid]:
+    """The :data:`DEFAULT_GRIDS` of ``alpha``, ``T`` and ``beta`` as grids.
+
+    Examples
+    --------
+    >>> grids = default_grids()
+    >>> grids["alpha"].values[:3], grids["T"].log
+    (array([ 0., 20., 40.]), True)
+    """
+    return {name: make_grid(name, *spec) for name, spec in DEFAULT_GRIDS.items()}
 
 
 def grid_from_values(name: str, values: Any) -> Grid:
@@ -247,3 +277,25 @@ def stability_boundary(
             return b
         prev = float(v)
     return None
+
+
+def stability_boundaries(config: Config) -> dict[str, dict[str, float | None]]:
+    """Nearest unstable value of each gain below and above the design (the others fixed).
+
+    Each gain is searched by :func:`stability_boundary` within :data:`BOUNDARY_LIMITS`;
+    ``None``: stable all the way to the limit. The design must be stable.
+
+    Examples
+    --------
+    >>> from scanvib.config.params import PRESETS
+    >>> b = stability_boundaries(PRESETS["paper"])
+    >>> b["alpha"]["design"], b["alpha"]["unstable_below"] is None
+    (60.0, True)
+    """
+    out: dict[str, dict[str, float | None]] = {}
+    for name, (lo, hi) in BOUNDARY_LIMITS.items():
+        value = float(getattr(config.controller, name))
+        below = stability_boundary(config, name, -1.0, lo) if value > lo else None
+        out[name] = {"design": value, "unstable_below": below, "unstable_above": None}
+        out[name]["unstable_above"] = stability_boundary(config, name, 1.0, hi)
+    return out

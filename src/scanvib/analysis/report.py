@@ -1,64 +1,251 @@
-"""The ``scanvib analyze`` outputs: the analysis dict, figures and ``analysis.md``.
+"""One design's linear analysis as one object: :func:`analyze` → :class:`Analysis`.
 
-:func:`build_analysis` gathers every quantity of :mod:`scanvib.analysis.stability` and
-:mod:`scanvib.analysis.theorem1` into one JSON-ready dict; :func:`write_outputs` adds
-the stability maps, the frequency-response figures and a plain-language
-report to a folder. All files go through :mod:`scanvib.io.files` (atomic).
+:func:`analyze` gathers every quantity of :mod:`scanvib.analysis.stability`,
+:mod:`scanvib.analysis.maps` and :mod:`scanvib.analysis.theorem1`: the
+closed-loop poles, the paper's G_s and its Routh-Hurwitz conditions, A_z, the
+error dynamics, Theorem 1, the margins and the distance to instability along
+each gain. The result is a frozen :class:`Analysis`; :meth:`Analysis.to_dict`
+is the JSON of ``scanvib analyze``, :meth:`Analysis.plot` draws the poles and
+:meth:`Analysis.write` the files of ``scanvib analyze --out``
+(:mod:`scanvib.analysis.outputs`).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from scanvib.analysis.maps import Grid, StabilityMap, stability_boundary, stability_map
+from scanvib.analysis.maps import Grid, StabilityMap, stability_boundaries
+from scanvib.analysis.outputs import report_markdown, write_outputs
 from scanvib.analysis.stability import (
-    DEFAULT_OMEGA,
+    Margins,
+    Pole,
+    RouthVerdict,
     a_z,
     closed_loop_poles,
-    disturbance_response,
     dominant_pole,
     error_dynamics,
-    estimator_response,
     gs_coefficients,
     gs_poles,
     gs_routh,
     is_hurwitz,
-    loop_gain,
-    routh_hurwitz_quartic,
     stability_margins,
 )
-from scanvib.analysis.theorem1 import DEFAULT_BETA_RANGE, theorem1
+from scanvib.analysis.theorem1 import DEFAULT_BETA_RANGE, Theorem1Result, theorem1
 from scanvib.config.params import Config
 from scanvib.errors import ParameterError
-from scanvib.io.files import prepare_dir, write_text
 from scanvib.model.linear import controller_model, plant_model
-from scanvib.version import __version__
 
-#: Search limits of the distance-to-instability along each gain.
-_BOUNDARY_LIMITS = {"alpha": (0.0, 1e5), "T": (1e-5, 1e3), "beta": (1e-3, 1e6)}
+__all__ = [
+    "ANALYSIS_RANGE",
+    "MODEL",
+    "Analysis",
+    "analyze",
+    "report_markdown",
+    "write_outputs",
+]
+
+#: Magnitudes of the model's parameters whose products the analysis can form in floating point.
+ANALYSIS_RANGE = (1e-9, 1e9)
+#: What the analysis linearises (the ``model`` entry of the JSON).
+MODEL = "linearised loop, Eqs. (1), (2), (5), (10)-(12), (17) with f = g (no dead zone)"
 
 
 def _pairs(values: np.ndarray) -> list[list[float]]:
     return [[float(v.real), float(v.imag)] for v in np.asarray(values, dtype=complex)]
 
 
-def _boundaries(config: Config) -> dict[str, dict[str, float | None]]:
-    """Nearest unstable value of each gain below and above the design (others fixed)."""
-    out: dict[str, dict[str, float | None]] = {}
-    for name, (lo, hi) in _BOUNDARY_LIMITS.items():
-        value = float(getattr(config.controller, name))
-        below = stability_boundary(config, name, -1.0, lo) if value > lo else None
-        out[name] = {"design": value, "unstable_below": below, "unstable_above": None}
-        out[name]["unstable_above"] = stability_boundary(config, name, 1.0, hi)
-    return out
+@dataclass(frozen=True, eq=False)
+class Analysis:
+    """Every linear-analysis quantity of one design (:func:`analyze`).
 
+    Poles and frequencies are in rad/s, phases in degrees, times in s. Two
+    analyses compare by identity (they hold arrays); compare their
+    :meth:`to_dict` instead.
 
-#: Magnitudes of the model's parameters whose products the analysis can form in floating point.
-ANALYSIS_RANGE = (1e-9, 1e9)
+    Attributes
+    ----------
+    config : Config
+        The design analysed.
+    poles : tuple of Pole
+        Poles of the linearised closed loop, most negative real part first.
+    gs_coefficients : dict
+        A₁..A₄ of the quartic of G_s (Eq. 14).
+    gs_poles : numpy.ndarray
+        Poles of G_s.
+    routh_hurwitz : RouthVerdict
+        The exact Routh-Hurwitz conditions of that quartic.
+    a_z : numpy.ndarray
+        A_z of Eq. (16) (4×4); ``a_z_hurwitz`` and ``a_z_eigenvalues`` go with it.
+    a_z_hurwitz : bool
+        Whether every eigenvalue of A_z has a negative real part.
+    a_z_eigenvalues : numpy.ndarray
+        The eigenvalues of A_z.
+    A_beta, B_beta : numpy.ndarray
+        The error dynamics of Eq. (21); ``B_beta_eigenvalues`` of B_β.
+    B_beta_eigenvalues : numpy.ndarray
+        The eigenvalues of B_β.
+    theorem1 : Theorem1Result
+        Theorem 1's sufficient conditions (Eq. 22).
+    margins : Margins or None
+        Gain, phase, delay and modulus margins of the loop broken at u (None
+        for a passive design, which has no loop).
+    stability_boundaries : dict or None
+        Per gain, the nearest unstable value below and above the design (None
+        for an unstable or passive design).
+    plant_poles, controller_poles : numpy.ndarray
+        Open-loop poles of the plant and of the paper's controller.
+
+    Examples
+    --------
+    >>> from scanvib.config.params import PRESETS
+    >>> a = analyze(PRESETS["paper"])
+    >>> a.stable, len(a.poles), round(a.dominant_pole.value.real, 3)
+    (True, 6, -7.061)
+    >>> a.to_dict()["gs_stable"] == a.routh_hurwitz.holds
+    True
+    """
+
+    config: Config
+    poles: tuple[Pole, ...]
+    gs_coefficients: dict[str, float]
+    gs_poles: np.ndarray
+    routh_hurwitz: RouthVerdict
+    a_z: np.ndarray
+    a_z_hurwitz: bool
+    a_z_eigenvalues: np.ndarray
+    A_beta: np.ndarray
+    B_beta: np.ndarray
+    B_beta_eigenvalues: np.ndarray
+    theorem1: Theorem1Result
+    margins: Margins | None
+    stability_boundaries: dict[str, dict[str, float | None]] | None
+    plant_poles: np.ndarray
+    controller_poles: np.ndarray
+
+    @property
+    def kind(self) -> str:
+        """The controller kind of the design (``paper`` or ``passive``)."""
+        return self.config.controller.kind
+
+    @property
+    def max_real_part(self) -> float:
+        """Largest real part of the closed-loop poles, in 1/s."""
+        return max(p.value.real for p in self.poles)
+
+    @property
+    def stable(self) -> bool:
+        """Exact verdict: every closed-loop pole strictly in the left half plane."""
+        return bool(self.max_real_part < 0.0)
+
+    @property
+    def dominant_pole(self) -> Pole:
+        """The slowest closed-loop pole (largest real part; of a pair, Im ≥ 0)."""
+        return dominant_pole(list(self.poles))
+
+    @property
+    def gs_stable(self) -> bool:
+        """Whether G_s is stable (its Routh-Hurwitz conditions hold)."""
+        return self.routh_hurwitz.holds
+
+    def to_dict(self) -> dict[str, Any]:
+        """The JSON-ready form: the document ``scanvib analyze`` prints (before provenance).
+
+        Keys: ``kind``, ``model``, ``stable``, ``max_real_part``,
+        ``closed_loop_poles`` ([re, im] pairs, rad/s), ``poles`` (with damping
+        and natural frequency), ``dominant_pole``, ``gs_coefficients``
+        {A1..A4}, ``gs_poles``, ``gs_stable``, ``routh_hurwitz``, ``a_z``,
+        ``error_dynamics``, ``theorem1``, ``margins`` (null for a passive
+        design), ``stability_boundaries``, ``open_loop_poles``, ``units``.
+        """
+        dom = self.dominant_pole
+        dom_dict = dom.to_dict()
+        dom_dict["time_constant_s"] = -1.0 / dom.value.real if dom.value.real < 0 else math.inf
+        return {
+            "kind": self.kind,
+            "model": MODEL,
+            "stable": self.stable,
+            "max_real_part": self.max_real_part,
+            "closed_loop_poles": _pairs(np.array([p.value for p in self.poles])),
+            "poles": [p.to_dict() for p in self.poles],
+            "dominant_pole": dom_dict,
+            "gs_coefficients": self.gs_coefficients,
+            "gs_poles": _pairs(self.gs_poles),
+            "gs_stable": self.gs_stable,
+            "routh_hurwitz": self.routh_hurwitz.to_dict(),
+            "a_z": {
+                "matrix": self.a_z.tolist(),
+                "hurwitz": self.a_z_hurwitz,
+                "eigenvalues": _pairs(self.a_z_eigenvalues),
+            },
+            "error_dynamics": {
+                "A_beta": self.A_beta.tolist(),
+                "B_beta": self.B_beta.tolist(),
+                "B_beta_eigenvalues": _pairs(self.B_beta_eigenvalues),
+            },
+            "theorem1": self.theorem1.to_dict(),
+            "margins": None if self.margins is None else self.margins.to_dict(),
+            "stability_boundaries": self.stability_boundaries,
+            "open_loop_poles": {
+                "plant": _pairs(self.plant_poles),
+                "controller": _pairs(self.controller_poles),
+            },
+            "units": "poles and frequencies in rad/s, phases in degrees, time in s",
+        }
+
+    def plot(self, ax: Any = None) -> Any:
+        """Draw the poles in the complex plane; returns the matplotlib ``Axes``.
+
+        Closed-loop poles as crosses, the plant's open-loop poles as circles,
+        the imaginary axis (the stability boundary) dashed. matplotlib is
+        imported here, not with scanvib.
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+            Where to draw (default: a new figure).
+
+        Examples
+        --------
+        >>> from scanvib.config.params import PRESETS
+        >>> ax = analyze(PRESETS["paper"]).plot()
+        >>> [line.get_label() for line in ax.get_lines()][:2]
+        ['closed loop', 'plant (open loop)']
+        >>> import matplotlib.pyplot as plt; plt.close(ax.figure)
+        """
+        import matplotlib.pyplot as plt
+
+        if ax is None:
+            _, ax = plt.subplots(figsize=(6.0, 4.5), layout="constrained")
+        closed = np.array([p.value for p in self.poles])
+        ax.plot(closed.real, closed.imag, "x", markersize=9, label="closed loop")
+        ax.plot(self.plant_poles.real, self.plant_poles.imag, "o", fillstyle="none",
+                label="plant (open loop)")  # fmt: skip
+        ax.axvline(0.0, color="0.5", linestyle="--", linewidth=0.8)
+        verdict = "stable" if self.stable else "UNSTABLE"
+        ax.set_title(f"poles of the linearised loop ({verdict}, max Re p = "
+                     f"{self.max_real_part:.4g} 1/s)")  # fmt: skip
+        ax.set_xlabel("Re p  [1/s]")
+        ax.set_ylabel("Im p  [rad/s]")
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="best")
+        return ax
+
+    def write(
+        self, out: str | Path, grids: Mapping[str, Grid] | None = None
+    ) -> tuple[list[Path], list[StabilityMap]]:
+        """Write the stability maps, Bode plots and ``analysis.md`` into the folder ``out``.
+
+        ``grids`` are the ``alpha``, ``T`` and ``beta`` axes of the maps (default:
+        :func:`scanvib.analysis.maps.default_grids`). Returns the files and the
+        maps (:func:`scanvib.analysis.outputs.write_outputs`).
+        """
+        return write_outputs(self.config, self.to_dict(), out, grids)
 
 
 def _extreme_field(config: Config) -> tuple[str, float] | None:
@@ -78,23 +265,51 @@ def _extreme_field(config: Config) -> tuple[str, float] | None:
     return where
 
 
-def build_analysis(
+def analyze(
     config: Config,
     *,
+    beta_range: tuple[float, float] = DEFAULT_BETA_RANGE,
     Q_beta: Any = None,
     Q_z: Any = None,
-    beta_range: tuple[float, float] = DEFAULT_BETA_RANGE,
-) -> dict[str, Any]:
-    """Every analysis quantity of one design (see :func:`_build_analysis`).
+) -> Analysis:
+    """The linear analysis of one design: poles, G_s, Routh-Hurwitz, margins, Theorem 1.
+
+    Parameters
+    ----------
+    config : Config
+        The design (plant, controller, reference).
+    beta_range : (float, float)
+        Search range of the smallest β satisfying Theorem 1, in 1/s
+        (:func:`scanvib.analysis.theorem1.check_beta_range`).
+    Q_beta, Q_z : array_like, optional
+        Theorem 1's Lyapunov weights (2×2 and 4×4, symmetric positive
+        definite; a scalar q means q·I). Default: identity.
+
+    Returns
+    -------
+    Analysis
 
     Raises
     ------
     ParameterError
-        When the design's numbers are beyond what the analysis can compute in
-        double precision (a value far outside :data:`ANALYSIS_RANGE`), naming it.
+        For an invalid weight or range (naming it), or when the design's
+        numbers are beyond what the analysis can compute in double precision
+        (a value far outside :data:`ANALYSIS_RANGE`), naming the field.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from scanvib.config.params import PRESETS
+    >>> from scanvib.model.linear import closed_loop_model
+    >>> a = analyze(PRESETS["paper"], Q_beta=2.0)
+    >>> a.stable, a.theorem1.holds
+    (True, False)
+    >>> poles = np.sort_complex(np.array([p.value for p in a.poles]))
+    >>> bool(np.allclose(poles, np.sort_complex(np.linalg.eigvals(closed_loop_model(a.config).A))))
+    True
     """
     try:
-        return _build_analysis(config, Q_beta=Q_beta, Q_z=Q_z, beta_range=beta_range)
+        return _analyze(config, beta_range=beta_range, Q_beta=Q_beta, Q_z=Q_z)
     except (ArithmeticError, np.linalg.LinAlgError) as exc:
         field = _extreme_field(config)
         lo, hi = ANALYSIS_RANGE
@@ -109,373 +324,32 @@ def build_analysis(
         ) from None
 
 
-def _build_analysis(
-    config: Config,
-    *,
-    Q_beta: Any = None,
-    Q_z: Any = None,
-    beta_range: tuple[float, float] = DEFAULT_BETA_RANGE,
-) -> dict[str, Any]:
-    """Every analysis quantity of one design as a JSON-ready dict.
-
-    Keys: ``stable``, ``max_real_part``, ``closed_loop_poles`` ([re, im]
-    pairs, rad/s), ``poles`` (with damping and natural frequency),
-    ``dominant_pole``, ``gs_coefficients`` {A1..A4}, ``gs_poles``,
-    ``gs_stable``, ``routh_hurwitz``, ``a_z``, ``error_dynamics``,
-    ``theorem1``, ``margins`` (null for a passive design),
-    ``stability_boundaries``, ``open_loop_poles``.
-    """
+def _analyze(config: Config, *, beta_range: tuple[float, float], Q_beta: Any, Q_z: Any) -> Analysis:
+    # In the order of the JSON: the first quantity beyond floating point is the one reported.
     passive = config.controller.kind == "passive"
-    poles = closed_loop_poles(config)
-    dom = dominant_pole(poles)
-    coeffs = gs_coefficients(config)
+    poles = tuple(closed_loop_poles(config))
+    coefficients = gs_coefficients(config)
     routh = gs_routh(config)
     Az = a_z(config)
     A_beta, B_beta = error_dynamics(config)
     t1 = theorem1(config, Q_beta=Q_beta, Q_z=Q_z, beta_range=beta_range)
     stable = max(p.value.real for p in poles) < 0.0
-    dom_dict = dom.to_dict()
-    dom_dict["time_constant_s"] = -1.0 / dom.value.real if dom.value.real < 0 else math.inf
     paper = config.with_values("controller", kind="paper")
-    return {
-        "kind": config.controller.kind,
-        "model": "linearised loop, Eqs. (1), (2), (5), (10)-(12), (17) with f = g (no dead zone)",
-        "stable": bool(stable),
-        "max_real_part": max(p.value.real for p in poles),
-        "closed_loop_poles": _pairs(np.array([p.value for p in poles])),
-        "poles": [p.to_dict() for p in poles],
-        "dominant_pole": dom_dict,
-        "gs_coefficients": coeffs,
-        "gs_poles": _pairs(gs_poles(config)),
-        "gs_stable": routh.holds,
-        "routh_hurwitz": routh.to_dict(),
-        "a_z": {
-            "matrix": Az.tolist(),
-            "hurwitz": is_hurwitz(Az),
-            "eigenvalues": _pairs(np.linalg.eigvals(Az)),
-        },
-        "error_dynamics": {
-            "A_beta": A_beta.tolist(),
-            "B_beta": B_beta.tolist(),
-            "B_beta_eigenvalues": _pairs(np.linalg.eigvals(B_beta)),
-        },
-        "theorem1": t1.to_dict(),
-        "margins": None if passive else stability_margins(config).to_dict(),
-        "stability_boundaries": None if not stable or passive else _boundaries(config),
-        "open_loop_poles": {
-            "plant": _pairs(plant_model(config).poles()),
-            "controller": _pairs(controller_model(paper).poles()),
-        },
-        "units": "poles and frequencies in rad/s, phases in degrees, time in s",
-    }
-
-
-# ---------------------------------------------------------------- figures
-
-
-def _map_figure(m: StabilityMap, path: Path) -> None:
-    from scanvib.io.figures import heat_map
-
-    labels = {"alpha": "α  [1/s]", "T": "T  [s]", "beta": "β  [1/s]"}
-    heat_map(
-        path,
-        m.x.values,
-        m.y.values,
-        m.max_real,
-        xlabel=labels[m.x.name],
-        ylabel=labels[m.y.name],
-        title=f"max Re(p) of the closed loop over ({m.x.name}, {m.y.name})",
-        zlabel="max Re(p)  [1/s]",
-        mark=m.design,
-        mark_label=f"design ({m.x.name} = {m.design[0]:g}, {m.y.name} = {m.design[1]:g})",
-        xlog=m.x.log,
-        ylog=m.y.log,
+    return Analysis(
+        config=config,
+        poles=poles,
+        gs_coefficients=coefficients,
+        gs_poles=np.asarray(gs_poles(config)),
+        routh_hurwitz=routh,
+        a_z=Az,
+        a_z_hurwitz=is_hurwitz(Az),
+        a_z_eigenvalues=np.linalg.eigvals(Az),
+        A_beta=A_beta,
+        B_beta=B_beta,
+        B_beta_eigenvalues=np.linalg.eigvals(B_beta),
+        theorem1=t1,
+        margins=None if passive else stability_margins(config),
+        stability_boundaries=None if not stable or passive else stability_boundaries(config),
+        plant_poles=np.asarray(plant_model(config).poles()),
+        controller_poles=np.asarray(controller_model(paper).poles()),
     )
-
-
-def _response_figures(config: Config, analysis: dict[str, Any], out: Path) -> list[str]:
-    from scanvib.io.figures import Response, bode_plot
-
-    w = DEFAULT_OMEGA[(DEFAULT_OMEGA >= 1e-1) & (DEFAULT_OMEGA <= 1e4)]
-    T = config.controller.T
-    est, ideal = estimator_response(config, w)
-    bode_plot(
-        out / "estimator_bode.png",
-        w,
-        [Response(est, "estimate w (Eq. 11)"), Response(ideal, "ideal differentiator jω", "--")],
-        title=rf"Velocity estimate (Eq. 11) vs ideal differentiator, from $\tilde{{x}}_s$, "
-        f"T = {T:g} s",
-        markers=[(1.0 / T, "1/T"), (math.sqrt(config.plant.ks_ms), "√(k_s/m_s)")],
-    )
-    passive, closed = disturbance_response(config, w)
-    bode_plot(
-        out / "disturbance_bode.png",
-        w,
-        [Response(passive, "open loop (passive, u held)", "--"), Response(closed, "closed loop")],
-        title=r"Disturbance on the detection unit → relative acceleration $\ddot{\tilde{x}}_s$",
-    )
-    made = ["estimator_bode.png", "disturbance_bode.png"]
-    margins = analysis["margins"]
-    if margins is not None:
-        L = loop_gain(config, w)
-        marks = [
-            (margins["gain_crossover_rad_s"], f"PM = {margins['phase_margin_deg']:.1f}°"),
-            (margins["phase_crossover_rad_s"], f"GM = {margins['gain_margin_db']:.1f} dB"),
-        ]
-        bode_plot(
-            out / "loop_gain_bode.png",
-            w,
-            [Response(L, "L(jω), loop broken at u")],
-            title="Loop gain broken at the motor input u",
-            markers=[(x, t) for x, t in marks if x is not None and math.isfinite(x)],
-            hlines_db=[0.0],
-            hlines_deg=[-180.0],
-        )
-        made.append("loop_gain_bode.png")
-    return made
-
-
-# ---------------------------------------------------------------- report
-
-
-def _fmt_pole(p: dict[str, Any]) -> str:
-    re, im = p["re"], p["im"]
-    value = f"{re:.4g}" if im == 0 else f"{re:.4g} {'+' if im > 0 else '−'} {abs(im):.4g}j"
-    return value
-
-
-def _positive_but_unstable(config: Config, maps: list[StabilityMap]) -> str:
-    """A grid point where every A_i > 0 but the quartic of G_s is not Hurwitz."""
-    for m in maps:
-        if "T" not in (m.x.name, m.y.name):
-            continue
-        for yv in m.y.values:
-            for xv in m.x.values:
-                c = config.with_values("controller", **{m.x.name: float(xv), m.y.name: float(yv)})
-                a = gs_coefficients(c)
-                v = routh_hurwitz_quartic(a["A1"], a["A2"], a["A3"], a["A4"])
-                if all(a[k] > 0 for k in a) and not v.holds:
-                    return (
-                        f"For example at {m.x.name} = {xv:g}, {m.y.name} = {yv:g} every A_i is "
-                        "positive but (A₄A₃ − A₂)A₂ − A₄²A₁ = "
-                        f"{v.conditions['(A4*A3 - A2)*A2 - A4^2*A1 > 0']:.4g} < 0, so G_s is "
-                        "unstable."
-                    )
-    return ""
-
-
-def _scaling_text(t1: dict[str, Any], alpha_a1: float) -> str:
-    """What scaling the weights Q → qQ can and cannot achieve."""
-    best = t1["best_over_scale_of_Q"]
-    parts = []
-    for key, what, sym in (("rho12", "Q_β", "ρ̄12"), ("rho13", "Q_z", "ρ̄13")):
-        if best[key] > 0:
-            parts.append(
-                f"scaling {what} by a suitable q > 0 would make {sym} positive "
-                f"(best {best[key]:.4g})"
-            )
-        else:
-            parts.append(f"no scaling q > 0 of {what} makes {sym} positive (best {best[key]:.4g})")
-    text = "For the weights given up to a factor: " + "; ".join(parts) + "."
-    if best["rho13"] <= 0:
-        text += (
-            f" ρ̄2 = ‖CᵀC‖ is dominated by α·A₁ = {alpha_a1:.4g}, so the z-condition asks "
-            "λmin(Q_z) to exceed a number of order (α(k_s/m_s)/T²)², while ρ̄6 = 2‖P_z‖² "
-            "grows with the square of Q_z."
-        )
-    return text
-
-
-def report_markdown(
-    config: Config, a: dict[str, Any], maps: list[StabilityMap], figs: list[str]
-) -> str:
-    """``analysis.md``: the results for this design, in words."""
-    c, p = config.controller, config.plant
-    dom = a["dominant_pole"]
-    t1 = a["theorem1"]
-    k = t1["constants"]
-    lines = [
-        "# scanvib analyze: is this design stable?",
-        "",
-        f"scanvib {__version__}. Design: controller `{c.kind}`, α = {c.alpha:g} 1/s, "
-        f"β = {c.beta:g} 1/s, T = {c.T:g} s, feed-forward {'on' if c.feedforward else 'off'}; "
-        f"plant b_t/m_t = {p.bt_mt:g}, c_t/m_t = {p.ct_mt:g}, k_s/m_s = {p.ks_ms:g}, "
-        f"c_s/m_s = {p.cs_ms:g}. The analysis uses the linearised loop (f = g, no dead zone, "
-        "Eqs. 4-5): it answers whether small deviations die out, not how the dead band behaves.",
-        "Inside the dead band nothing acts on the head, and on long runs the dead-zone plant can "
-        "creep across the band into a sustained stick-slip oscillation that no pole shows "
-        "(`scanvib paper`, run `beta_160_long`): check long runs by simulation.",
-        "",
-        "## Verdict (exact: the closed-loop poles)",
-        "",
-        f"The loop is **{'stable' if a['stable'] else 'UNSTABLE'}**: the largest real part of "
-        f"its {len(a['poles'])} poles is {a['max_real_part']:.4g} 1/s.",
-    ]
-    if a["stable"]:
-        lines.append(
-            f"The slowest (dominant) pole is {_fmt_pole(dom)} rad/s: damping ratio "
-            f"ζ = {dom['damping']:.3g}, natural frequency "
-            f"{dom['natural_frequency_rad_s']:.4g} rad/s ({dom['natural_frequency_hz']:.3g} Hz), "
-            f"time constant {dom['time_constant_s']:.3g} s, "
-            f"so deviations settle to 2% in roughly {4 * dom['time_constant_s']:.3g} s."
-        )
-    least = min(a["poles"], key=lambda q: q["damping"] if math.isfinite(q["damping"]) else 9)
-    lines += [
-        f"The least damped pole is {_fmt_pole(least)} rad/s (ζ = {least['damping']:.3g}).",
-        "",
-        "| pole [rad/s] | damping ζ | ω_n [rad/s] | ω_n [Hz] |",
-        "|---|---|---|---|",
-    ]
-    for q in a["poles"]:
-        lines.append(
-            f"| {_fmt_pole(q)} | {q['damping']:.4g} | {q['natural_frequency_rad_s']:.4g} | "
-            f"{q['natural_frequency_hz']:.4g} |"
-        )
-    lines += [
-        "",
-        "For comparison, the plant alone has poles "
-        + ", ".join(_fmt_pole({"re": r, "im": i}) for r, i in a["open_loop_poles"]["plant"])
-        + " rad/s: the detection unit's resonance is the lightly damped pair.",
-    ]
-    if a["margins"] is not None:
-        m = a["margins"]
-        gm = (
-            "infinite (the phase of L never reaches −180°)"
-            if m["gain_margin"] is None or not math.isfinite(m["gain_margin"])
-            else f"{m['gain_margin']:.4g} ({m['gain_margin_db']:.3g} dB) at "
-            f"{m['phase_crossover_rad_s']:.4g} rad/s"
-        )
-        lines += [
-            "",
-            "## How far from instability",
-            "",
-            "Loop gain L broken at the motor input u (1 + L = 0 on the closed-loop poles):",
-            f"- phase margin {m['phase_margin_deg']:.4g}° at the gain crossover "
-            f"{m['gain_crossover_rad_s']:.4g} rad/s; an extra loop delay of "
-            f"{1e3 * m['delay_margin_s']:.3g} ms would destabilise it;",
-            f"- gain margin {gm};",
-            f"- modulus margin min |1 + L| = {m['modulus_margin']:.4g} (at "
-            f"{m['modulus_frequency_rad_s']:.4g} rad/s on the grid 10⁻² to 10⁵ rad/s; "
-            "1 means the Nyquist curve never comes closer to −1 than the origin is).",
-        ]
-        if a["stability_boundaries"]:
-            lines.append("")
-            lines.append(
-                "Changing one gain at a time (the others at the design), the loop "
-                "becomes unstable at:"
-            )
-            units = {"alpha": "1/s", "T": "s", "beta": "1/s"}
-            for name, b in a["stability_boundaries"].items():
-                lo, hi = b["unstable_below"], b["unstable_above"]
-                lo_t = "never below" if lo is None else f"below {lo:.4g} {units[name]}"
-                hi_t = "never above" if hi is None else f"above {hi:.4g} {units[name]}"
-                lines.append(
-                    f"- {name}: {lo_t}; {hi_t} (searched {_BOUNDARY_LIMITS[name][0]:g} "
-                    f"to {_BOUNDARY_LIMITS[name][1]:g})."
-                )
-    co = a["gs_coefficients"]
-    rh = a["routh_hurwitz"]["conditions"]
-    lines += [
-        "",
-        "## The paper's argument: G_s (Eqs. 13-14) and A_z (Eq. 16)",
-        "",
-        f"A₁ = {co['A1']:.6g}, A₂ = {co['A2']:.6g}, A₃ = {co['A3']:.6g}, A₄ = {co['A4']:.6g}. "
-        f"Poles of G_s: {', '.join(_fmt_pole({'re': r, 'im': i}) for r, i in a['gs_poles'])} "
-        "rad/s. The paper notes that every A_i is positive; that is necessary but not "
-        "sufficient. The exact Routh-Hurwitz conditions:",
-        "",
-        "| condition | value | holds |",
-        "|---|---|---|",
-    ]
-    for text, v in rh.items():
-        lines.append(f"| {text} | {v['value']:.6g} | {'yes' if v['holds'] else 'NO'} |")
-    lines += [
-        "",
-        f"G_s is **{'stable' if a['gs_stable'] else 'UNSTABLE'}**; A_z is "
-        f"{'Hurwitz' if a['a_z']['hurwitz'] else 'not Hurwitz'} (same quartic). "
-        + _positive_but_unstable(config, maps),
-        "",
-        "G_s describes x̃_s only once x̃̈_t has converged; the closed-loop poles above are the "
-        "exact answer for the whole loop.",
-        "",
-        "## Theorem 1 (sufficient conditions, Eq. 22)",
-        "",
-        "With the identity weights unless set otherwise: λmin(Q_β) = "
-        f"{k['lambda_min_Q_beta']:.4g}, λmin(Q_z) = {k['lambda_min_Q_z']:.4g}; "
-        f"ρ̄1 = {k['rho1']:.4g}, ρ̄2 = {k['rho2']:.4g}, ρ̄4 = {k['rho4']:.4g}, "
-        f"ρ̄5 = {k['rho5']:.4g}, ρ̄6 = {k['rho6']:.4g}, ρ̄8 = {k['rho8']:.4g}, "
-        f"ρ̄11 = {k['rho11']:.4g}, ρ̄14 = {k['rho14']:.4g}.",
-        "",
-        f"- ρ̄12 = λmin(Q_β) − ρ̄11/β − 2ρ̄1/β² − ρ̄5 = {k['rho12']:.4g} "
-        f"({'holds' if k['rho12'] > 0 else 'fails'})",
-        f"- ρ̄13 = λmin(Q_z) − ρ̄2 − ρ̄6 = {k['rho13']:.4g} "
-        f"({'holds' if k['rho13'] > 0 else 'fails'})",
-        "",
-        f"The conditions {'hold' if t1['holds'] else 'do not hold'} for this design. "
-        + (
-            f"The smallest β in {t1['beta_search_range'][0]:g} to {t1['beta_search_range'][1]:g} "
-            f"1/s that satisfies them is {t1['minimal_beta']:.6g}."
-            if t1["minimal_beta"] is not None
-            else f"No β in {t1['beta_search_range'][0]:g} to {t1['beta_search_range'][1]:g} 1/s "
-            "satisfies them."
-        ),
-        _scaling_text(t1, c.alpha * co["A1"]),
-        "",
-        "These conditions are sufficient, not necessary: failing them says nothing about "
-        "stability. The exact answer is the pole verdict above. Lyapunov residuals: P_x "
-        f"{t1['lyapunov_residuals']['P_x']:.2g}, P_z {t1['lyapunov_residuals']['P_z']:.2g} "
-        "(relative). Readings chosen where the paper is ambiguous:",
-        "",
-    ]
-    lines += [f"{i}. {r}" for i, r in enumerate(t1["readings"], 1)]
-    if maps:
-        lines += ["", "## Stability maps", ""]
-        for m in maps:
-            fname = f"stability_map_{m.x.name}_{m.y.name}.png"
-            lines += [
-                f"![max Re(p) over ({m.x.name}, {m.y.name})]({fname})",
-                "",
-                f"Over ({m.x.name}, {m.y.name}) with the other gains at the design: "
-                f"{100 * float(np.mean(m.stable)):.1f}% of the "
-                f"{m.stable.size} grid points are stable (hatched: unstable; star: design).",
-                "",
-            ]
-    if figs:
-        lines += ["## Frequency responses", ""]
-        captions = {
-            "estimator_bode.png": "Eq. (11) estimate vs the ideal differentiator: below 1/T the "
-            "estimate is attenuated and phase-advanced (a high-pass); above 1/T it tracks jω.",
-            "disturbance_bode.png": "Disturbance on the detection unit → x̃̈_s: the passive "
-            "resonance peak at √(k_s/m_s) against the closed loop.",
-            "loop_gain_bode.png": "Loop gain with the crossover frequencies of the margins.",
-        }
-        for f in figs:
-            lines += [f"![{f}]({f})", "", captions.get(f, ""), ""]
-    return "\n".join(lines) + "\n"
-
-
-def write_outputs(
-    config: Config,
-    analysis: dict[str, Any],
-    out: str | Path,
-    grids: dict[str, Grid],
-) -> tuple[list[Path], list[StabilityMap]]:
-    """Write the stability maps, response figures and ``analysis.md`` into ``out``.
-
-    ``grids`` holds the ``alpha``, ``T`` and ``beta`` grids; the maps are
-    (α, T) and (α, β). Returns the files written and the maps (for the JSON).
-    """
-    out = prepare_dir(out)
-    maps = [
-        stability_map(config, grids["alpha"], grids["T"]),
-        stability_map(config, grids["alpha"], grids["beta"]),
-    ]
-    written = []
-    for m in maps:
-        path = out / f"stability_map_{m.x.name}_{m.y.name}.png"
-        _map_figure(m, path)
-        written.append(path)
-    figs = _response_figures(config, analysis, out)
-    written += [out / f for f in figs]
-    written.append(write_text(out / "analysis.md", report_markdown(config, analysis, maps, figs)))
-    return written, maps

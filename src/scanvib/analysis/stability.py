@@ -6,6 +6,11 @@ of the largest real part of the closed-loop poles; the paper's own quantities
 (the quartic of Eq. 14, A_z of Eq. 16, A_β and B_β of Eq. 21) are provided
 beside it so that the paper's argument can be checked.
 
+The margins (:func:`stability_margins`, from :mod:`scanvib.analysis.margins`)
+build on python-control's ``control.stability_margins``. The poles and the
+frequency responses are NumPy's, for the reasons measured in
+:mod:`scanvib.model.linear`.
+
 Units: poles and frequencies in rad/s (Hz where named ``_hz``), phases in
 degrees, gains as plain ratios (``_db`` in decibels).
 """
@@ -18,13 +23,35 @@ from fractions import Fraction
 from typing import Any
 
 import numpy as np
-from scipy.optimize import brentq
 
+from scanvib.analysis.margins import DEFAULT_OMEGA, Margins, control_candidates, stability_margins
 from scanvib.config.params import Config
 from scanvib.model.linear import closed_loop_model, controller_model, loop_gain_model, transfer
 
-#: Default frequency grid of the responses and the margin search, in rad/s.
-DEFAULT_OMEGA = np.logspace(-2, 5, 4001)
+__all__ = [
+    "DEFAULT_OMEGA",
+    "Margins",
+    "Pole",
+    "RouthVerdict",
+    "a_z",
+    "closed_loop_poles",
+    "companion_matrix",
+    "control_candidates",
+    "disturbance_response",
+    "dominant_pole",
+    "error_dynamics",
+    "estimator_response",
+    "gs_coefficients",
+    "gs_poles",
+    "gs_response",
+    "gs_routh",
+    "is_hurwitz",
+    "is_stable",
+    "loop_gain",
+    "max_real_part",
+    "routh_hurwitz_quartic",
+    "stability_margins",
+]
 
 
 # ---------------------------------------------------------------- poles
@@ -42,6 +69,12 @@ class Pole:
         ζ = −Re(p)/|p| (1 for a stable real pole, negative if unstable; NaN at p = 0).
     natural_frequency : float
         ω_n = |p|, in rad/s.
+
+    Examples
+    --------
+    >>> from scanvib.analysis.stability import Pole
+    >>> Pole.of(-3.0 + 4.0j)
+    Pole(value=(-3+4j), damping=0.6, natural_frequency=5.0)
     """
 
     value: complex
@@ -68,22 +101,54 @@ class Pole:
 
 
 def closed_loop_poles(config: Config) -> list[Pole]:
-    """Poles of the linearised closed loop, sorted by real part (most negative first)."""
+    """Poles of the linearised closed loop, sorted by real part (most negative first).
+
+    Examples
+    --------
+    >>> from scanvib.analysis.stability import closed_loop_poles
+    >>> from scanvib.config.params import Config
+    >>> slowest = closed_loop_poles(Config())[-1]
+    >>> round(slowest.value.real, 4), slowest.damping
+    (-7.0611, 1.0)
+    """
     return [Pole.of(p) for p in closed_loop_model(config).poles()]
 
 
 def dominant_pole(poles: list[Pole]) -> Pole:
-    """The slowest pole: the largest real part (of a conjugate pair, the one with Im ≥ 0)."""
+    """The slowest pole: the largest real part (of a conjugate pair, the one with Im ≥ 0).
+
+    Examples
+    --------
+    >>> from scanvib.analysis.stability import Pole, dominant_pole
+    >>> dominant_pole([Pole.of(-5.0), Pole.of(-1.0 - 2.0j), Pole.of(-1.0 + 2.0j)]).value
+    (-1+2j)
+    """
     return max(poles, key=lambda p: (p.value.real, p.value.imag))
 
 
 def max_real_part(config: Config) -> float:
-    """Largest real part of the closed-loop poles, in 1/s (< 0 means stable)."""
+    """Largest real part of the closed-loop poles, in 1/s (< 0 means stable).
+
+    Examples
+    --------
+    >>> from scanvib.analysis.stability import max_real_part
+    >>> from scanvib.config.params import Config
+    >>> round(max_real_part(Config()), 4)
+    -7.0611
+    """
     return float(np.max(closed_loop_model(config).poles().real))
 
 
 def is_stable(config: Config) -> bool:
-    """Exact verdict: every closed-loop pole lies strictly in the left half plane."""
+    """Exact verdict: every closed-loop pole lies strictly in the left half plane.
+
+    Examples
+    --------
+    >>> from scanvib.analysis.stability import is_stable
+    >>> from scanvib.config.params import Config
+    >>> is_stable(Config()), is_stable(Config().with_values("controller", kind="passive"))
+    (True, True)
+    """
     return max_real_part(config) < 0.0
 
 
@@ -95,6 +160,14 @@ def gs_coefficients(config: Config) -> dict[str, float]:
 
     A₄ = c_s/m_s + α + 2/T, A₃ = k_s/m_s + 2(c_s/m_s)/T + 1/T²,
     A₂ = 2(k_s/m_s)/T + (c_s/m_s)/T², A₁ = (k_s/m_s)/T² (units 1/s^(5-i)).
+
+    Examples
+    --------
+    >>> from scanvib.analysis.stability import gs_coefficients
+    >>> from scanvib.config.params import Config
+    >>> a = gs_coefficients(Config())  # Table 2 with α = 60 1/s, T = 0.1 s
+    >>> round(a["A1"]), round(a["A4"], 2)
+    (251800, 81.88)
     """
     p, c = config.plant, config.controller
     ks, cs, alpha, T = p.ks_ms, p.cs_ms, c.alpha, c.T
@@ -107,14 +180,33 @@ def gs_coefficients(config: Config) -> dict[str, float]:
 
 
 def gs_poles(config: Config) -> np.ndarray:
-    """Poles of G_s: roots of s⁴ + A₄s³ + A₃s² + A₂s + A₁ (Eq. 14), in rad/s."""
+    """Poles of G_s: roots of s⁴ + A₄s³ + A₃s² + A₂s + A₁ (Eq. 14), in rad/s.
+
+    Examples
+    --------
+    >>> from scanvib.analysis.stability import gs_poles
+    >>> from scanvib.config.params import Config
+    >>> gs_poles(Config()).round(3)
+    array([-45.107 +0.j   , -14.836-23.792j, -14.836+23.792j,  -7.101 +0.j   ])
+    """
     a = gs_coefficients(config)
     roots = np.roots([1.0, a["A4"], a["A3"], a["A2"], a["A1"]]).astype(complex)
     return roots[np.lexsort((roots.imag, roots.real))]
 
 
 def gs_response(config: Config, omega: np.ndarray) -> np.ndarray:
-    """G_s(jω) = (Ts+1)² / (T²(s⁴ + A₄s³ + A₃s² + A₂s + A₁)) (Eq. 13), in s²."""
+    """G_s(jω) = (Ts+1)² / (T²(s⁴ + A₄s³ + A₃s² + A₂s + A₁)) (Eq. 13), in s².
+
+    Examples
+    --------
+    At ω = 0, G_s = 1/(k_s/m_s):
+
+    >>> import numpy as np
+    >>> from scanvib.analysis.stability import gs_response
+    >>> from scanvib.config.params import Config
+    >>> bool(np.isclose(gs_response(Config(), np.array([0.0]))[0], 1.0 / 2518.0))
+    True
+    """
     a, T = gs_coefficients(config), config.controller.T
     s = 1j * np.asarray(omega, dtype=float)
     return (T * s + 1.0) ** 2 / (
@@ -134,6 +226,12 @@ class RouthVerdict:
         True iff every condition holds (necessary and sufficient for all roots
         in the open left half plane). Evaluated in exact rational arithmetic on
         the given floating-point coefficients.
+
+    Examples
+    --------
+    >>> from scanvib.analysis.stability import routh_hurwitz_quartic
+    >>> routh_hurwitz_quartic(1.0, 4.0, 6.0, 4.0).to_dict()["holds"]  # (s + 1)⁴
+    True
     """
 
     conditions: dict[str, float]
@@ -154,6 +252,17 @@ def routh_hurwitz_quartic(A1: float, A2: float, A3: float, A4: float) -> RouthVe
     (A₄A₃ − A₂)A₂ − A₄²A₁ > 0. Positive coefficients alone are necessary but
     not sufficient. The signs are decided with :class:`fractions.Fraction`, so
     rounding cannot flip them.
+
+    Examples
+    --------
+    (s + 1)⁴ = s⁴ + 4s³ + 6s² + 4s + 1 passes; s⁴ + s³ + s² + s + 1 has roots on
+    the imaginary axis, exactly (A₄A₃ − A₂ = 0):
+
+    >>> from scanvib.analysis.stability import routh_hurwitz_quartic
+    >>> routh_hurwitz_quartic(1.0, 4.0, 6.0, 4.0).holds
+    True
+    >>> routh_hurwitz_quartic(1.0, 1.0, 1.0, 1.0).conditions["A4*A3 - A2 > 0"]
+    0.0
     """
     a1, a2, a3, a4 = (Fraction(float(v)) for v in (A1, A2, A3, A4))
     h2 = a4 * a3 - a2
@@ -170,7 +279,15 @@ def routh_hurwitz_quartic(A1: float, A2: float, A3: float, A4: float) -> RouthVe
 
 
 def gs_routh(config: Config) -> RouthVerdict:
-    """Routh-Hurwitz verdict for the quartic of G_s of this design."""
+    """Routh-Hurwitz verdict for the quartic of G_s of this design.
+
+    Examples
+    --------
+    >>> from scanvib.analysis.stability import gs_routh
+    >>> from scanvib.config.params import Config
+    >>> gs_routh(Config()).holds
+    True
+    """
     a = gs_coefficients(config)
     return routh_hurwitz_quartic(a["A1"], a["A2"], a["A3"], a["A4"])
 
@@ -180,6 +297,12 @@ def companion_matrix(A1: float, A2: float, A3: float, A4: float) -> np.ndarray:
 
     Ones on the superdiagonal, last row [−A₁, −A₂, −A₃, −A₄]; its
     characteristic polynomial is the quartic of Eq. (14).
+
+    Examples
+    --------
+    >>> from scanvib.analysis.stability import companion_matrix
+    >>> companion_matrix(1.0, 2.0, 3.0, 4.0)[3]
+    array([-1., -2., -3., -4.])
     """
     Az = np.zeros((4, 4))
     Az[0, 1] = Az[1, 2] = Az[2, 3] = 1.0
@@ -188,13 +311,31 @@ def companion_matrix(A1: float, A2: float, A3: float, A4: float) -> np.ndarray:
 
 
 def a_z(config: Config) -> np.ndarray:
-    """A_z (Eq. 16) of this design."""
+    """A_z (Eq. 16) of this design.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from scanvib.analysis.stability import a_z, gs_poles
+    >>> from scanvib.config.params import Config
+    >>> ev = np.linalg.eigvals(a_z(Config()))
+    >>> bool(np.allclose(np.sort_complex(ev), np.sort_complex(gs_poles(Config()))))
+    True
+    """
     a = gs_coefficients(config)
     return companion_matrix(a["A1"], a["A2"], a["A3"], a["A4"])
 
 
 def is_hurwitz(M: np.ndarray) -> bool:
-    """True iff every eigenvalue of the square matrix M has a negative real part."""
+    """True iff every eigenvalue of the square matrix M has a negative real part.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from scanvib.analysis.stability import is_hurwitz
+    >>> is_hurwitz(np.array([[-1.0, 5.0], [0.0, -2.0]])), is_hurwitz(np.eye(2))
+    (True, False)
+    """
     return bool(np.max(np.linalg.eigvals(M).real) < 0.0)
 
 
@@ -207,6 +348,14 @@ def error_dynamics(config: Config) -> tuple[np.ndarray, np.ndarray]:
         A_β = [[0, 0], [−c_t/m_t, α − c_t/m_t]],   B_β = [[0, 1], [−1, −3]]
 
     (A_β in 1/s; B_β dimensionless). See :mod:`scanvib.analysis.theorem1` for C, D.
+
+    Examples
+    --------
+    >>> from scanvib.analysis.stability import error_dynamics
+    >>> from scanvib.config.params import Config
+    >>> A_beta, B_beta = error_dynamics(Config())
+    >>> A_beta[1].round(2).tolist(), B_beta.tolist()
+    ([-0.55, 59.45], [[0.0, 1.0], [-1.0, -3.0]])
     """
     ct, alpha = config.plant.ct_mt, config.controller.alpha
     A_beta = np.array([[0.0, 0.0], [-ct, alpha - ct]])  # Eq. (21)
@@ -218,7 +367,18 @@ def error_dynamics(config: Config) -> tuple[np.ndarray, np.ndarray]:
 
 
 def loop_gain(config: Config, omega: np.ndarray) -> np.ndarray:
-    """L(jω) of the loop broken at u, with 1 + L = 0 on the closed-loop poles."""
+    """L(jω) of the loop broken at u, with 1 + L = 0 on the closed-loop poles.
+
+    Examples
+    --------
+    At ω = 0 the loop gain is β/(c_t/m_t):
+
+    >>> import numpy as np
+    >>> from scanvib.analysis.stability import loop_gain
+    >>> from scanvib.config.params import Config
+    >>> round(float(loop_gain(Config(), np.array([0.0]))[0].real), 4), round(160.0 / 0.55, 4)
+    (290.9091, 290.9091)
+    """
     m = loop_gain_model(config)
     return transfer(m.A, m.B, m.C, float(m.D[0, 0]), omega)
 
@@ -233,6 +393,17 @@ def estimator_response(config: Config, omega: np.ndarray) -> tuple[np.ndarray, n
         equals jω (jωT/(jωT+1))², in 1/s.
     ideal : numpy.ndarray
         jω, the exact relative velocity.
+
+    Examples
+    --------
+    At ω = 1/T the estimate is half the ideal differentiator (6 dB low):
+
+    >>> import numpy as np
+    >>> from scanvib.analysis.stability import estimator_response
+    >>> from scanvib.config.params import Config
+    >>> est, ideal = estimator_response(Config(), np.array([10.0]))  # T = 0.1 s
+    >>> round(float(abs(est[0] / ideal[0])), 6)
+    0.5
     """
     omega = np.asarray(omega, dtype=float)
     c = config.with_values("controller", kind="paper")
@@ -246,133 +417,21 @@ def disturbance_response(config: Config, omega: np.ndarray) -> tuple[np.ndarray,
     Returns (passive, controlled): the plant alone with the input held
     (open loop) and the closed loop of ``config`` with ``kind = 'paper'``.
     Both are dimensionless (m/s² per m/s²).
+
+    Examples
+    --------
+    At the head mode √(k_s/m_s) the control removes the resonance peak:
+
+    >>> import numpy as np
+    >>> from scanvib.analysis.stability import disturbance_response
+    >>> from scanvib.config.params import Config
+    >>> passive, closed = disturbance_response(Config(), np.array([np.sqrt(2518.0)]))
+    >>> bool(abs(passive[0]) > 20.0 > 1.0 > abs(closed[0]))
+    True
     """
     passive = closed_loop_model(config.with_values("controller", kind="passive"))
     closed = closed_loop_model(config.with_values("controller", kind="paper"))
     return (
         passive.frequency_response(omega, "rel_acc", "disturbance"),
         closed.frequency_response(omega, "rel_acc", "disturbance"),
-    )
-
-
-# ---------------------------------------------------------------- margins
-
-
-@dataclass(frozen=True)
-class Margins:
-    """Stability margins of the loop broken at u.
-
-    Attributes
-    ----------
-    gain_margin : float
-        1/|L(jω_pc)| at the phase crossover nearest to 0 dB (inf if none).
-    phase_crossover : float
-        ω_pc, where ∠L = −180°, in rad/s (NaN if none).
-    phase_margin : float
-        180° + ∠L(jω_gc), wrapped to (−180°, 180°], at the gain crossover of
-        smallest |margin| (inf if |L| never crosses 1), in degrees.
-    gain_crossover : float
-        ω_gc, where |L| = 1, in rad/s (NaN if none).
-    modulus_margin : float
-        min over the grid of |1 + L(jω)|: the distance of the Nyquist curve from −1.
-    modulus_frequency : float
-        The grid frequency where that minimum occurs, in rad/s (the top of the
-        grid if the distance is still shrinking there, as when L → 0).
-    all_phase_crossovers, all_gain_crossovers : tuple of float
-        Every crossing found in the search range, in rad/s.
-    """
-
-    gain_margin: float
-    phase_crossover: float
-    phase_margin: float
-    gain_crossover: float
-    modulus_margin: float
-    modulus_frequency: float
-    all_phase_crossovers: tuple[float, ...]
-    all_gain_crossovers: tuple[float, ...]
-
-    @property
-    def gain_margin_db(self) -> float:
-        """Gain margin in dB."""
-        return 20.0 * math.log10(self.gain_margin) if self.gain_margin > 0 else -math.inf
-
-    @property
-    def delay_margin(self) -> float:
-        """Extra loop delay that would destabilise: PM (rad) / ω_gc, in s."""
-        if not (math.isfinite(self.phase_margin) and self.gain_crossover > 0):
-            return math.inf
-        return math.radians(self.phase_margin) / self.gain_crossover
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready form with units in the keys."""
-        return {
-            "gain_margin": self.gain_margin,
-            "gain_margin_db": self.gain_margin_db,
-            "phase_crossover_rad_s": self.phase_crossover,
-            "phase_margin_deg": self.phase_margin,
-            "gain_crossover_rad_s": self.gain_crossover,
-            "delay_margin_s": self.delay_margin,
-            "modulus_margin": self.modulus_margin,
-            "modulus_frequency_rad_s": self.modulus_frequency,
-            "all_phase_crossovers_rad_s": list(self.all_phase_crossovers),
-            "all_gain_crossovers_rad_s": list(self.all_gain_crossovers),
-            "loop_broken_at": "motor input u (1 + L = 0 on the closed-loop poles)",
-        }
-
-
-def _crossings(f: Any, omega: np.ndarray, values: np.ndarray, keep: Any = None) -> list[float]:
-    """Refined roots of f(ω) between grid points where ``values`` changes sign."""
-    roots = []
-    for i in np.nonzero(np.sign(values[:-1]) * np.sign(values[1:]) < 0)[0]:
-        w = brentq(f, omega[i], omega[i + 1], xtol=1e-14, rtol=1e-13)
-        if keep is None or keep(w):
-            roots.append(float(w))
-    return roots
-
-
-def stability_margins(config: Config, omega: np.ndarray | None = None) -> Margins:
-    """Gain, phase and modulus margins of the loop broken at u.
-
-    The crossings are bracketed on a logarithmic grid (``omega``, rad/s;
-    default 10⁻² to 10⁵ rad/s) and refined with Brent's method: the gain
-    crossover on |L(jω)| − 1, the phase crossover on Im L(jω) with Re L < 0.
-    Of several crossings the one nearest to instability is reported (as
-    python-control does: smallest |log GM| and smallest |PM|). The phase
-    margin follows python-control's sign convention, so a loop with several
-    gain crossovers can be stable with a negative value there; the pole
-    verdict (:func:`is_stable`) is the exact answer.
-    """
-    omega = DEFAULT_OMEGA if omega is None else np.asarray(omega, dtype=float)
-    m = loop_gain_model(config)
-    d = float(m.D[0, 0])
-
-    def gain_at(w: float) -> complex:
-        return complex(transfer(m.A, m.B, m.C, d, np.array([w]))[0])
-
-    Lw = transfer(m.A, m.B, m.C, d, omega)
-    wgc = _crossings(lambda w: abs(gain_at(w)) - 1.0, omega, np.abs(Lw) - 1.0)
-    wpc = _crossings(
-        lambda w: gain_at(w).imag, omega, Lw.imag, keep=lambda w: gain_at(w).real < 0.0
-    )
-    gms = [1.0 / abs(gain_at(w)) for w in wpc]
-    pms = [float(np.remainder(np.degrees(np.angle(gain_at(w))), 360.0) - 180.0) for w in wgc]
-    if gms:
-        k = int(np.argmin([abs(math.log(g)) for g in gms]))
-        gm, w_pc = gms[k], wpc[k]
-    else:
-        gm, w_pc = math.inf, math.nan
-    if pms:
-        k = int(np.argmin(np.abs(pms)))
-        pm, w_gc = pms[k], wgc[k]
-    else:
-        pm, w_gc = math.inf, math.nan
-    return Margins(
-        gain_margin=gm,
-        phase_crossover=w_pc,
-        phase_margin=pm,
-        gain_crossover=w_gc,
-        modulus_margin=float(np.min(np.abs(1.0 + Lw))),
-        modulus_frequency=float(omega[int(np.argmin(np.abs(1.0 + Lw)))]),
-        all_phase_crossovers=tuple(wpc),
-        all_gain_crossovers=tuple(wgc),
     )

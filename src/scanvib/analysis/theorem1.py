@@ -76,6 +76,21 @@ from scanvib.analysis.stability import a_z, error_dynamics, gs_coefficients
 from scanvib.config.params import Config
 from scanvib.errors import ParameterError
 
+__all__ = [
+    "BETA_SEARCH_LIMITS",
+    "DEFAULT_BETA_RANGE",
+    "READINGS",
+    "WEIGHT_LIMITS",
+    "ErrorSystem",
+    "Theorem1Result",
+    "check_beta_range",
+    "check_weight",
+    "error_system",
+    "residual_floor",
+    "solve_lyapunov",
+    "theorem1",
+]
+
 #: Default β search range for the smallest β satisfying Eq. (22), in 1/s.
 DEFAULT_BETA_RANGE = (0.1, 1.0e5)
 
@@ -159,8 +174,33 @@ WEIGHT_LIMITS = (1e-100, 1e100)
 BETA_SEARCH_LIMITS = (1e-6, 1e9)
 
 
-def _weight(Q: Any, n: int, name: str) -> np.ndarray:
-    """Validate a Lyapunov weight: n×n, finite, symmetric, positive definite."""
+def check_weight(Q: Any, n: int, name: str) -> np.ndarray:
+    """A validated Lyapunov weight: n×n, finite, symmetric, positive definite.
+
+    Parameters
+    ----------
+    Q : array_like or None
+        The weight; a scalar q means q·I, None the identity.
+    n : int
+        Its size (2 for Q_β, 4 for Q_z).
+    name : str
+        The argument's name, for the message (``"Q_beta"``, ``"Q_z"``).
+
+    Raises
+    ------
+    ParameterError
+        Naming ``name`` and what is allowed.
+
+    Examples
+    --------
+    >>> check_weight(2.0, 2, "Q_beta")
+    array([[2., 0.],
+           [0., 2.]])
+    >>> check_weight(-1.0, 2, "Q_beta")
+    Traceback (most recent call last):
+    ...
+    scanvib.errors.ParameterError: Q_beta has smallest eigenvalue -1; allowed: ... (> 0)
+    """
     if Q is None:
         return np.eye(n)
     Q = np.asarray(Q, dtype=float)
@@ -336,8 +376,26 @@ def _passes(rho: dict[str, float]) -> bool:
     return rho["rho12"] > 0.0 and rho["rho13"] > 0.0
 
 
-def _check_range(beta_range: tuple[float, float]) -> tuple[float, float]:
-    lo, hi = (float(v) for v in beta_range)
+def check_beta_range(beta_range: tuple[float, float]) -> tuple[float, float]:
+    """The β search range (start, stop) in 1/s, checked against :data:`BETA_SEARCH_LIMITS`.
+
+    Raises
+    ------
+    ParameterError
+        Unless ``1e-6 <= start < stop <= 1e9``, both finite.
+
+    Examples
+    --------
+    >>> check_beta_range((1, 1000))
+    (1.0, 1000.0)
+    """
+    try:
+        lo, hi = (float(v) for v in beta_range)
+    except (TypeError, ValueError):
+        raise ParameterError(
+            f"theorem1 beta range = {beta_range!r} is invalid; allowed: (start, stop), two "
+            "numbers in 1/s"
+        ) from None
     low, high = BETA_SEARCH_LIMITS
     if not (math.isfinite(lo) and math.isfinite(hi) and low <= lo < hi <= high):
         raise ParameterError(
@@ -377,9 +435,9 @@ def theorem1(
     ParameterError
         For an invalid weight or search range.
     """
-    lo, hi = _check_range(beta_range)
-    Q_beta = _weight(Q_beta, 2, "Q_beta")
-    Q_z = _weight(Q_z, 4, "Q_z")
+    lo, hi = check_beta_range(beta_range)
+    Q_beta = check_weight(Q_beta, 2, "Q_beta")
+    Q_z = check_weight(Q_z, 4, "Q_z")
     sys = error_system(config)
     P_x, res_x = solve_lyapunov(sys.B_beta, Q_beta)
     P_z, res_z = solve_lyapunov(sys.A_z, Q_z)
@@ -433,32 +491,3 @@ def theorem1(
         beta_range=(lo, hi),
         best_over_scale={"rho12": best12, "rho13": best13},
     )
-
-
-def parse_beta_range(text: str) -> tuple[float, float]:
-    """Parse ``start:stop`` (1/s) for the β search; ParameterError if invalid."""
-    parts = str(text).split(":")
-    try:
-        if len(parts) != 2:
-            raise ValueError
-        lo, hi = float(parts[0]), float(parts[1])
-    except ValueError:
-        raise ParameterError(
-            f"theorem1 beta range {text!r} is invalid; allowed: start:stop with 0 < start < stop"
-        ) from None
-    return _check_range((lo, hi))
-
-
-def parse_weight(text: str, n: int, name: str) -> np.ndarray:
-    """Parse a Lyapunov weight: one number q (q·I) or n comma-separated diagonal entries."""
-    try:
-        values = [float(v) for v in str(text).split(",")]
-    except ValueError:
-        values = []
-    if len(values) not in (1, n):
-        raise ParameterError(
-            f"{name} = {text!r} is invalid; allowed: one positive number or {n} "
-            "comma-separated positive numbers (the diagonal)"
-        )
-    Q = values[0] * np.eye(n) if len(values) == 1 else np.diag(values)
-    return _weight(Q, n, name)

@@ -15,7 +15,8 @@ __all__ = ["cmd_identify", "cmd_replay", "cmd_testplan", "parse_offsets"]
 def cmd_testplan(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from scanvib.identify.testplan import make_plan, parse_band
+    from scanvib.cli.parsing import parse_band
+    from scanvib.identify.testplan import DEFAULT_BAND, make_plan
     from scanvib.io.files import provenance, sidecar_path, write_csv, write_json
 
     built = assembled_from_args(args)
@@ -23,7 +24,7 @@ def cmd_testplan(args: argparse.Namespace) -> int:
     config = built.config
     # The plan is 30 s long unless the user asked for a length (flag, --set or file).
     duration = config.simulation.duration if "simulation.duration" in built.explicit else 30.0
-    band = parse_band(args.band) if args.band is not None else (1.0, 40.0)
+    band = parse_band(args.band) if args.band is not None else DEFAULT_BAND
     outputs_for(args, config).file("--out", args.out, sidecar=True)
     plan = make_plan(config, u_max=args.u_max, speed_max=args.speed_max, duration=duration,
                      rate=args.rate, band=band, acc_max=args.acc_max)  # fmt: skip

@@ -32,7 +32,7 @@ def cmd_paper(args: argparse.Namespace) -> int:
     outputs_for(args, config).folder("--out", args.out)
     prepare_dir(args.out)
     start = time.perf_counter()
-    study = run_study(config, progress=lambda name: print(f"run {name}", file=sys.stderr))
+    study = run_study(config)
     written = write_study(study, config, args.out)
     for claim in study.claims:
         print(f"[{'ok' if claim.holds else 'FAILED'}] {claim.text}  ({claim.measured})")
@@ -41,16 +41,18 @@ def cmd_paper(args: argparse.Namespace) -> int:
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
-    from scanvib.analysis.maps import DEFAULT_GRIDS, parse_grid
-    from scanvib.analysis.report import build_analysis, write_outputs
-    from scanvib.analysis.theorem1 import DEFAULT_BETA_RANGE, parse_beta_range, parse_weight
+    from scanvib.analysis.maps import default_grids
+    from scanvib.analysis.report import analyze
+    from scanvib.analysis.theorem1 import DEFAULT_BETA_RANGE
+    from scanvib.cli.parsing import parse_beta_range, parse_map_grid, parse_weight
     from scanvib.io.files import prepare_dir, provenance, write_json
 
     # Validate every input before touching the file system.
     config = config_from_args(args)
+    defaults = default_grids()
     grids = {
-        name: parse_grid(name, getattr(args, f"{name}_grid") or DEFAULT_GRIDS[name])
-        for name in ("alpha", "T", "beta")
+        name: parse_map_grid(name, text) if (text := getattr(args, f"{name}_grid")) else grid
+        for name, grid in defaults.items()
     }
     beta_range = parse_beta_range(args.beta_range) if args.beta_range else DEFAULT_BETA_RANGE
     q_beta = parse_weight(args.q_beta, 2, "Q_beta") if args.q_beta else None
@@ -65,9 +67,10 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         outputs.file("--json", json_path)
     if args.out is not None:
         prepare_dir(args.out)
-    analysis = build_analysis(config, Q_beta=q_beta, Q_z=q_z, beta_range=beta_range)
+    result = analyze(config, beta_range=beta_range, Q_beta=q_beta, Q_z=q_z)
+    analysis = result.to_dict()
     if args.out is not None:
-        written, maps = write_outputs(config, analysis, args.out, grids)
+        written, maps = result.write(args.out, grids)
         analysis["stability_maps"] = [m.to_dict() for m in maps]
         analysis["files"] = [str(p) for p in written]
     if json_path is not None:
@@ -132,7 +135,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
-    from scanvib.tuning.tune import STUDY_SETS, run_tune
+    from scanvib.cli.parsing import TUNE_FLAGS, parse_perturbation, parse_range, with_flags
+    from scanvib.errors import ScanvibError
+    from scanvib.io.files import check_file_target, provenance, write_json, write_text
+    from scanvib.tuning.tune import STUDY_SETS, check_limits, search, tune_spec
 
     config = config_from_args(args, fixed=STUDY_SETS, fixed_why="tune searches it")
     outputs = outputs_for(args, config)
@@ -140,18 +146,32 @@ def cmd_tune(args: argparse.Namespace) -> int:
     if args.report is not None:
         outputs.file("--report", args.report)
     start = time.perf_counter()
-    result = run_tune(
-        config,
-        args.out,
-        u_max=args.u_max,
-        speed_error=args.speed_error,
-        pole_rate=args.pole_rate,
-        perturb=args.perturb,
-        ranges={"alpha": args.alpha_range, "beta": args.beta_range, "T": args.T_range},
-        coarse=args.coarse,
-        maxiter=args.maxiter,
-        report=args.report,
-    )
+    limits = {"u_max": args.u_max, "speed_error": args.speed_error, "pole_rate": args.pole_rate}
+    try:  # the order of the checks: limits, coarse, maxiter, ranges, plants, gains, effort
+        check_limits(**limits, coarse=args.coarse, maxiter=args.maxiter)
+        ranges = {
+            f"controller.{key}": parse_range(text, key)
+            for key in ("alpha", "beta", "T")
+            if (text := getattr(args, f"{key}_range"))
+        }
+        perturb = [parse_perturbation(p, config) for p in args.perturb]
+        spec = tune_spec(config, **limits, perturb=perturb, ranges=ranges, coarse=args.coarse,
+                         maxiter=args.maxiter)  # fmt: skip
+    except ScanvibError as exc:
+        raise with_flags(exc, TUNE_FLAGS) from None
+    check_file_target(args.out)
+    if args.report:
+        check_file_target(args.report)
+    result = search(config, spec)
+    if not result.best.feasible:
+        raise ConfigError(
+            f"no design meets the constraints (least violation {result.best.violation:.3g} at "
+            f"alpha={result.best.design[0]:.4g}, beta={result.best.design[1]:.4g}, "
+            f"T={result.best.design[2]:.4g}); loosen a limit or widen the ranges"
+        )
+    write_text(args.out, result.to_toml())
+    if args.report:
+        write_json(args.report, provenance(result.config, **result.to_dict()))
     print(f"{'design':<14}{'alpha':>9}{'beta':>9}{'T':>9}{'vib_rms':>11}{'u_max':>9}"
           f"{'|v_err|':>10}{'pole Re':>9}  feasible")  # fmt: skip
     for name, e in (("chosen", result.best), ("paper (60/160/0.1)", result.paper)):

@@ -29,7 +29,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
     outputs_for(args, config).folder("--out", args.out)
     prepare_dir(args.out)
     start = time.perf_counter()
-    exp = run_experiment(config, args.seeds, lambda name: print(f"run {name}", file=sys.stderr))
+    exp = run_experiment(config, args.seeds)
     written = write_experiment(exp, args.out)
     for label, ctrl, pas in PAIRS:
         m_c, m_p = exp.metrics[ctrl], exp.metrics[pas]
@@ -57,10 +57,7 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     outputs_for(args, config).folder("--out", args.out)
     prepare_dir(args.out)
     start = time.perf_counter()
-    study = run_robustness(
-        config, args.runs, args.spread, args.seed, args.workers,
-        progress=lambda text: print(text, file=sys.stderr),
-    )  # fmt: skip
+    study = run_robustness(config, args.runs, args.spread, args.seed, args.workers)
     written = write_robustness(study, args.out)
     info = summary(study)
     pct = info["percentiles"]
@@ -88,10 +85,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     outputs_for(args, config).folder("--out", args.out)
     prepare_dir(args.out)
     start = time.perf_counter()
-    cmp = run_compare(
-        config, only=args.scenarios, methods=args.methods,
-        progress=lambda name: print(f"run {name}", file=sys.stderr),
-    )  # fmt: skip
+    cmp = run_compare(config, only=args.scenarios, methods=args.methods)
     written = write_compare(cmp, args.out)
     for s in cmp.scenarios:
         pick = recommended(cmp.outcomes[s.name])
@@ -104,12 +98,14 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def cmd_export_c(args: argparse.Namespace) -> int:
+    from scanvib.cli.parsing import parse_sample_rate
     from scanvib.export.c import export_c
 
     config = config_from_args(args)
     outputs_for(args, config).folder("--out", args.out)
+    rate = None if args.sample_rate is None else parse_sample_rate(args.sample_rate)
     written, vectors = export_c(
-        config, args.sample_rate, args.out, args.precision,
+        config, args.out, sample_rate=rate, precision=args.precision,
         warn=lambda text: print(f"scanvib: warning: {text}", file=sys.stderr),
     )  # fmt: skip
     for note in vectors.notes:

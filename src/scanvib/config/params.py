@@ -7,7 +7,14 @@ happens on construction and raises :class:`~scanvib.errors.ParameterError`
 with a one-line message that names the field, the value and the allowed range.
 
 The configuration file (TOML) has one section per dataclass; the keys are the
-field names below.
+field names below. :data:`PRESETS` holds the named configurations.
+
+Examples
+--------
+>>> sorted(PRESETS)
+['mems', 'paper']
+>>> PRESETS["mems"].controller.sample_rate, PRESETS["paper"].controller.sample_rate
+(1000.0, 0.0)
 """
 
 from __future__ import annotations
@@ -404,7 +411,28 @@ class FaultParams(Validated):
 
 @dataclass(frozen=True)
 class Config:
-    """A complete scanvib configuration: one instance of each section."""
+    """A complete scanvib configuration: one instance of each section.
+
+    Every section is a frozen dataclass whose fields are validated on
+    construction (units in ``docs/model.md``); ``Config`` adds the rules that
+    span sections. A configuration is never changed in place:
+    :meth:`with_values` returns a validated copy.
+
+    Examples
+    --------
+    >>> config = Config()  # the paper's Section 4 design, as PRESETS["paper"]
+    >>> config.controller.alpha, config.controller.beta, config.controller.T
+    (60.0, 160.0, 0.1)
+    >>> faster = config.with_values("controller", beta=320.0)
+    >>> faster.controller.beta, config.controller.beta
+    (320.0, 160.0)
+    >>> config.to_dict()["plant"]["ks_ms"]
+    2518.0
+    >>> config.with_values("surface", profile="random")
+    Traceback (most recent call last):
+    ...
+    scanvib.errors.ParameterError: surface.profile = 'random' needs a sampled controller; ...
+    """
 
     plant: PlantParams = field(default_factory=PlantParams)
     controller: ControllerParams = field(default_factory=ControllerParams)
@@ -448,7 +476,13 @@ class Config:
         return {name: getattr(self, name).to_dict() for name in SECTIONS}
 
     def with_values(self, section: str, **values: Any) -> Config:
-        """A copy with some keys of one section replaced (validated)."""
+        """A copy with some keys of one section replaced (validated).
+
+        Examples
+        --------
+        >>> Config().with_values("simulation", duration=2.0).simulation.duration
+        2.0
+        """
         sub = getattr(self, section)
         return replace(self, **{section: replace(sub, **values)})
 

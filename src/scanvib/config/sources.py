@@ -28,6 +28,7 @@ __all__ = [
     "apply",
     "assemble",
     "build",
+    "load_config",
     "load_toml",
     "parse_override",
     "parse_value",
@@ -271,6 +272,92 @@ def build(
     built = assemble(preset_name, config_file, flags, overrides, defaults)
     check_settings(built.config, built.explicit)
     return built.config
+
+
+def _nested(
+    overrides: Mapping[str, Any] | Iterable[str],
+) -> tuple[dict[str, dict[str, Any]], list[str]]:
+    """Python overrides → (nested ``{section: {key: value}}``, ``"section.key=value"`` items)."""
+    if isinstance(overrides, str):
+        raise ConfigError(
+            f"overrides = {overrides!r} is invalid; allowed: a mapping of section.key to values "
+            "or a sequence of 'section.key=value' items"
+        )
+    nested: dict[str, dict[str, Any]] = {}
+    items: list[str] = []
+    if not isinstance(overrides, Mapping):
+        for item in overrides:
+            if not isinstance(item, str):
+                raise ConfigError(
+                    f"overrides item {item!r} is invalid; allowed: 'section.key=value' text"
+                )
+            items.append(item)
+        return nested, items
+    for key, value in overrides.items():
+        if not isinstance(key, str):
+            raise ConfigError(f"overrides key {key!r} is invalid; allowed: section.key")
+        if "." not in key and isinstance(value, Mapping):  # {"controller": {"beta": 10}}
+            for name, entry in value.items():
+                section, name = split_key(f"{key}.{name}")
+                nested.setdefault(section, {})[name] = entry
+        else:
+            section, name = split_key(key)
+            nested.setdefault(section, {})[name] = value
+    return nested, items
+
+
+def load_config(
+    path: str | Path | None = None,
+    *,
+    preset: str = "paper",
+    overrides: Mapping[str, Any] | Iterable[str] = (),
+) -> Config:
+    """A validated configuration: a preset, then a TOML file, then overrides.
+
+    The library form of the command line's ``--preset``, ``--config`` and
+    ``--set``, built on :func:`build`: every source is checked for unknown
+    sections and keys, every value by its field, and a setting that would
+    take no effect is refused (:func:`scanvib.config.effect.check_settings`).
+
+    Parameters
+    ----------
+    path : str or pathlib.Path, optional
+        A TOML file of ``[section]`` tables (as ``scanvib config`` prints).
+    preset : str
+        Name of the base configuration (:data:`scanvib.config.params.PRESETS`).
+    overrides : mapping or sequence of str
+        Values on top of the file: ``{"controller.beta": 120.0}``, nested
+        ``{"controller": {"beta": 120.0}}``, or ``"section.key=value"`` items.
+        Each is in the units of its field (``docs/model.md``).
+
+    Returns
+    -------
+    Config
+
+    Raises
+    ------
+    ConfigError
+        For an unknown preset, section or key, or an unusable file.
+    ParameterError
+        For an invalid value (the error names the field, e.g.
+        ``controller.beta``), or a setting that takes no effect.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> path = pathlib.Path(tempfile.mkdtemp()) / "design.toml"
+    >>> _ = path.write_text("[controller]\\nbeta = 120.0\\n")
+    >>> load_config(path).controller.beta
+    120.0
+    >>> load_config(path, overrides={"controller.alpha": 30}).controller.alpha
+    30.0
+    >>> load_config(overrides={"controller.beta": -1.0})
+    Traceback (most recent call last):
+    ...
+    scanvib.errors.ParameterError: controller.beta = -1.0 is out of range; allowed: a finite ... > 0
+    """
+    nested, items = _nested(overrides)
+    return build(preset, path, flags=nested, overrides=items)
 
 
 def to_toml(config: Config) -> str:

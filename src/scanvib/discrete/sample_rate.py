@@ -20,7 +20,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from scanvib.config.params import Config
-from scanvib.discrete.sampled import M_CMD, N_CTRL, N_MEAS, DiscreteDesign, design_from_config
+from scanvib.discrete.sampled import M_CMD, N_CTRL, N_MEAS, DiscreteDesign, design_discrete
 from scanvib.errors import SAMPLE_RATE, ParameterError, RunRefusedError
 
 __all__ = [
@@ -113,7 +113,7 @@ def spectral_radius(
 def _rate_verdict(config: Config, rate: float, w_max: float) -> tuple[float, float]:
     """(ω_max·h, spectral radius) of the paper's design of ``config`` at ``rate`` Hz."""
     at = config.with_values("controller", sample_rate=rate)
-    return w_max / rate, spectral_radius(at, design_from_config(at), at.controller.delay)
+    return w_max / rate, spectral_radius(at, design_discrete(at), at.controller.delay)
 
 
 def lowest_rate(config: Config, w_max: float) -> float | None:
@@ -160,7 +160,7 @@ def sample_rate_rule(config: Config) -> dict[str, Any]:
     rate, delay = ctrl.sample_rate, ctrl.delay
     poles = closed_loop_model(config).poles()
     w_max = float(max(abs(p) for p in poles))
-    d = design_from_config(config)
+    d = design_discrete(config)
     phi = plant_zoh(config, d.period)
     rho, rho_late = (spectral_radius(config, d, late, phi) for late in (delay, True))
     warning = (f"at {rate:g} Hz one sample of computation delay would destabilise the loop "

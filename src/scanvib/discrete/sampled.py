@@ -1,11 +1,12 @@
-"""The sampled (discrete-time) controller: one implementation for every use.
+"""The sampled (discrete-time) controller's design: one design for every use.
 
 The controller of Eqs. (9)-(12), (17) together with the reference filter of
 Eq. (10) is linear in its state
 
-    c = [q₁, q₂, u_c, v_td, v̇_td]
+    c = [q₁, q₂, u_c, v_td, v̇_td, b̂]
 
-and its inputs, the measurements and the speed command,
+(b̂: the offset tracker, beyond the paper) and its inputs, the measurements
+and the speed command,
 
     m = [ẋ_t, ẍ_t, ẍ_s, V_cmd]
 
@@ -16,19 +17,20 @@ acceleration x̃̈_s = ẍ_s - ẍ_t is formed inside, as on the rig).
 off the same scalar functions the continuous simulator integrates
 (``controller.py``, ``reference.py``), by evaluating them at unit vectors, so
 there is no second copy of the maths. :func:`design` discretises them with a
-zero-order hold on the inputs over one sample period h = 1/f_s, exactly:
+zero-order hold on the inputs over one sample period h = 1/f_s, exactly
+(:func:`zoh`):
 
     c[k+1] = A_d c[k] + B_d m[k],   A_d = e^{A_c h},  B_d = ∫₀ʰ e^{A_c τ} dτ B_c
 
-(one matrix exponential of the block matrix [[A_c, B_c], [0, 0]]·h). The
-reference filter is driven by a command held between samples, so its part is
-exact. The motor input is u[k] = C_u c[k] (u_c plus the optional
+The reference filter is driven by a command held between samples, so its
+part is exact. The motor input is u[k] = C_u c[k] (u_c plus the optional
 feed-forward), then saturated and rate-limited.
 
-:func:`controller_step` is the compiled step used by the simulator, by log
-replay and to make the C export's test vectors; :class:`Controller` wraps it
-in a small object with ``reset()`` and ``step()`` that allocates nothing per
-step.
+The compiled step that runs a design (:func:`scanvib.discrete.controller.controller_step`,
+used by the simulator, by log replay and to make the C export's test
+vectors) and the :class:`~scanvib.discrete.controller.Controller` object are in
+:mod:`scanvib.discrete.controller`; a design reaches them as one record
+(:meth:`DiscreteDesign.record`).
 
 The sample rate a design may run at is decided by one rule, in
 :mod:`scanvib.discrete.sample_rate`.
@@ -44,11 +46,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
-from numpy.typing import ArrayLike
 from scipy.linalg import expm
 
 from scanvib.config import sensor_limits
@@ -56,6 +57,34 @@ from scanvib.config.params import Config
 from scanvib.errors import ParameterError
 from scanvib.model.controller import control_rate, error_signals, estimator_rates, feedforward
 from scanvib.model.reference import reference_jerk
+
+__all__ = [
+    "CATD",
+    "CBIAS",
+    "CQ1",
+    "CQ2",
+    "CU",
+    "CVTD",
+    "M_ACC",
+    "M_CMD",
+    "M_HEAD",
+    "M_VEL",
+    "N_CTRL",
+    "N_MEAS",
+    "DesignRecord",
+    "DiscreteDesign",
+    "continuous_matrices",
+    "controller_rates",
+    "design",
+    "design_discrete",
+    "fallback_row",
+    "feedthrough_row",
+    "limits",
+    "output_row",
+    "sample_period",
+    "substeps",
+    "zoh",
+]
 
 N_CTRL = 6
 CQ1, CQ2, CU, CVTD, CATD, CBIAS = range(N_CTRL)
@@ -152,14 +181,40 @@ def output_row(config: Config) -> np.ndarray:
     return row
 
 
+class DesignRecord(NamedTuple):
+    """A :class:`DiscreteDesign` as the compiled step takes it (:meth:`DiscreteDesign.record`).
+
+    The fields are those of :class:`DiscreteDesign` (``h`` is its ``period``),
+    with the arrays C-contiguous float64 and the flags and counts as bool and
+    int, so that every design compiles to the same kernel.
+    """
+
+    Ad: np.ndarray
+    Bd: np.ndarray
+    Cu: np.ndarray
+    Du: np.ndarray
+    Fu: np.ndarray
+    clip: np.ndarray
+    h: float
+    u_max: float
+    rate_max: float
+    spike: float
+    initial_u: float
+    stuck: int
+    recover: int
+    anti_windup: bool
+    monitor: bool
+
+
 @dataclass(frozen=True)
 class DiscreteDesign:
-    """A discretised controller: everything :func:`controller_step` needs.
+    """A discretised controller: all that :func:`scanvib.discrete.controller.controller_step` needs.
 
     Attributes
     ----------
     Ad, Bd : numpy.ndarray
-        Discrete state and input matrices, shapes (5, 5) and (5, 4).
+        Discrete state and input matrices, shapes (N_CTRL, N_CTRL) = (6, 6)
+        and (N_CTRL, N_MEAS) = (6, 4).
     Cu, Du : numpy.ndarray
         Output rows, u = Cu · c + Du · m, shapes (N_CTRL,) and (N_MEAS,). Du is
         zero for the paper's controller (no feedthrough); baselines may use it.
@@ -176,7 +231,7 @@ class DiscreteDesign:
     initial_u : float
         u_c at reset (the passive input for a passive controller, else 0).
     Fu : numpy.ndarray
-        Fallback output row: u = Fu · c while a sensor fault lasts.
+        Fallback output row, shape (N_CTRL,): u = Fu · c while a sensor fault lasts.
     spike : float
         Largest accepted jump of an accelerometer reading between samples, m/s².
     stuck : int
@@ -191,6 +246,13 @@ class DiscreteDesign:
         Healthy samples in a row that end the fallback.
     monitor : bool
         Check the readings for faults (off for a passive design, which reads none).
+
+    Examples
+    --------
+    >>> from scanvib.config.params import PRESETS
+    >>> d = design_discrete(PRESETS["mems"])
+    >>> d.Ad.shape, d.Bd.shape, d.period
+    ((6, 6), (6, 4), 0.001)
     """
 
     Ad: np.ndarray
@@ -209,17 +271,66 @@ class DiscreteDesign:
     monitor: bool = True
     clip: np.ndarray = field(default_factory=lambda: np.full(2, np.inf))
 
+    def record(self) -> DesignRecord:
+        """The design as the compiled step takes it (the arrays are not copied when
+        they already are C-contiguous float64).
+
+        Examples
+        --------
+        >>> from scanvib.config.params import PRESETS
+        >>> rec = design_discrete(PRESETS["mems"]).record()
+        >>> rec.h, rec.stuck, rec.monitor
+        (0.001, 25, True)
+        """
+
+        def vector(x: np.ndarray) -> np.ndarray:
+            return np.ascontiguousarray(x, dtype=np.float64)
+
+        return DesignRecord(
+            Ad=vector(self.Ad), Bd=vector(self.Bd), Cu=vector(self.Cu), Du=vector(self.Du),
+            Fu=vector(self.Fu), clip=vector(self.clip), h=float(self.period),
+            u_max=float(self.u_max), rate_max=float(self.rate_max), spike=float(self.spike),
+            initial_u=float(self.initial_u), stuck=int(self.stuck), recover=int(self.recover),
+            anti_windup=bool(self.anti_windup), monitor=bool(self.monitor),
+        )  # fmt: skip
+
 
 def zoh(A: np.ndarray, B: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact zero-order-hold discretisation: A_d = e^{Ah}, B_d = ∫₀ʰ e^{Aτ} dτ B.
 
-    Both come from one matrix exponential of the block matrix [[A, B], [0, 0]]·h.
+    Both come from one matrix exponential (:func:`scipy.linalg.expm`) of the
+    block matrix [[A, B], [0, 0]]·h: the computation of
+    :func:`scipy.signal.cont2discrete` with ``method="zoh"``, to the bit
+    (``tests/discrete/test_sampled.py``), without importing
+    :mod:`scipy.signal` (seconds of start-up).
+
+    Parameters
+    ----------
+    A : numpy.ndarray
+        State matrix, shape (n, n), 1/s.
+    B : numpy.ndarray
+        Input matrix, shape (n, m).
+    h : float
+        Sample period, s.
+
+    Returns
+    -------
+    Ad, Bd : numpy.ndarray
+        Shapes (n, n) and (n, m), C-contiguous.
+
+    Examples
+    --------
+    A pure integrator x' = u held over h: x[k+1] = x[k] + h·u[k].
+
+    >>> Ad, Bd = zoh(np.zeros((1, 1)), np.ones((1, 1)), 0.01)
+    >>> float(Ad[0, 0]), float(Bd[0, 0])
+    (1.0, 0.01)
     """
     n, m = B.shape
     block = np.zeros((n + m, n + m))
     block[:n, :n] = A
     block[:n, n:] = B
-    phi = expm(block * h)
+    phi = expm(h * block)
     return np.ascontiguousarray(phi[:n, :n]), np.ascontiguousarray(phi[:n, n:])
 
 
@@ -294,225 +405,34 @@ def limits(config: Config) -> dict[str, Any]:
     }
 
 
-def design_from_config(config: Config) -> DiscreteDesign:
-    """The discrete design that ``config`` describes (sample rate, limits, fault checks)."""
-    return design(config, config.controller.sample_rate, **limits(config))
-
-
-#: Health-monitor state of :func:`controller_step` (one float array).
-H_GOOD = 0  # 0..2: last good [ẋ_t, ẍ_t, ẍ_s]
-H_SAME = 3  # 3..4: how many samples ẍ_t, ẍ_s have repeated exactly
-H_RAW = 5  # 5..6: previous raw ẍ_t, ẍ_s
-H_OK = 7  # healthy samples in a row
-H_FAULT = 8  # 1.0 while the fallback is active
-H_BAD = 9  # bad samples in a row
-H_CMD = 10  # last finite speed command
-H_SEEN = 11  # 1.0 once a sample has been read (the first one is the reference)
-N_HEALTH = 12
-
-
-@njit(cache=True)
-def _is_fault(
-    m: np.ndarray, health: np.ndarray, spike: float, stuck: int, clip: np.ndarray, h: float
-) -> bool:
-    """Detect a faulty sample: NaN/inf (also a dropped sample), spike or stuck reading.
-
-    A spike is an accelerometer reading more than ``spike`` (m/s²) from the
-    last good one, or a velocity reading further from the last good one than
-    an acceleration of ``spike`` could carry it since then. The first sample
-    after a reset has nothing to jump from: its finite readings are the last
-    good ones (a standing offset larger than ``spike`` is not a spike). A
-    reading at its clip level (|x| ≥ ``clip``) is saturated, not stuck.
-    """
-    if health[H_SEEN] == 0.0:
-        for i in range(3):
-            if math.isfinite(m[i]):
-                health[H_GOOD + i] = m[i]
-        health[H_SEEN] = 1.0
-    bad = not math.isfinite(m[M_CMD])
-    for i in range(3):
-        if not math.isfinite(m[i]):
-            bad = True
-    reach = spike * h * (health[H_BAD] + 1.0)
-    if math.isfinite(m[M_VEL]) and abs(m[M_VEL] - health[H_GOOD + M_VEL]) > reach:
-        bad = True
-    for i in range(1, 3):  # the accelerometer channels
-        x = m[i]
-        if math.isfinite(x) and abs(x - health[H_GOOD + i]) > spike:
-            bad = True
-        if x == health[H_RAW + i - 1] and abs(x) < clip[i - 1]:
-            health[H_SAME + i - 1] += 1.0
-        else:
-            health[H_SAME + i - 1] = 0.0
-        health[H_RAW + i - 1] = x
-        if stuck > 0 and health[H_SAME + i - 1] >= stuck:
-            bad = True
-    return bad
-
-
-@njit(cache=True)
-def controller_step(
-    c: np.ndarray, m: np.ndarray, u_prev: float, Ad: np.ndarray, Bd: np.ndarray,
-    Cu: np.ndarray, Du: np.ndarray, Fu: np.ndarray, h: float, u_max: float, rate_max: float,
-    anti_windup: bool, spike: float, stuck: int, clip: np.ndarray, recover: int, monitor: bool,
-    offsets: np.ndarray, health: np.ndarray, tmp: np.ndarray,
-) -> float:  # fmt: skip
-    """One controller sample: output u[k] from c[k], then c[k+1] in place.
+def design_discrete(config: Config) -> DiscreteDesign:
+    """The discrete design that ``config`` describes (sample rate, limits, fault checks).
 
     Parameters
     ----------
-    c : numpy.ndarray
-        Controller state c[k] (updated to c[k+1]).
-    m : numpy.ndarray
-        Raw readings m[k] = [ẋ_t, ẍ_t, ẍ_s, V_cmd] (encoder velocity, drive and
-        head accelerometers, speed command), SI units; NaN marks a dropped
-        sample. Not modified.
-    u_prev : float
-        The input applied over the previous sample (for the rate limit).
-    Ad, Bd, Cu, Du, Fu, h, u_max, rate_max, anti_windup, spike, stuck, clip, recover, monitor
-        The :class:`DiscreteDesign`.
-    offsets : numpy.ndarray
-        Accelerometer offsets [drive, head] to subtract (standstill calibration).
-    health : numpy.ndarray
-        Health-monitor state, length ``N_HEALTH`` (``H_FAULT`` is the flag).
-    tmp : numpy.ndarray
-        Work array of length N_CTRL + N_MEAS.
+    config : Config
+        A configuration with ``controller.sample_rate`` > 0 (Hz).
 
     Returns
     -------
-    float
-        u[k] = Cu·c[k] + Du·m[k] (offsets removed), saturated to ±u_max and
-        rate-limited to ±rate_max·h; always finite.
+    DiscreteDesign
+        :func:`design` at ``controller.sample_rate`` with the actuator limits
+        and fault checks of :func:`limits`.
 
-    Notes
-    -----
-    Fault fallback: a sample that is NaN/inf, jumps more than ``spike`` from
-    the last good accelerometer reading, or repeats exactly ``stuck`` times
-    starts the fallback. While it lasts, the estimator states are frozen, the
-    reference keeps running, and the output is u = Fu·c, the input that makes
-    Eq. (1) follow the reference (velocity-matched feed-forward); u_c is set
-    so that the output stays continuous when control resumes after
-    ``recover`` healthy samples in a row. A non-finite speed command is a
-    fault too, and the last finite command stands in for it. With ``monitor``
-    off (a passive design, which reads no sensor) nothing is checked.
-    """
-    if monitor and _is_fault(m, health, spike, stuck, clip, h):
-        health[H_OK] = 0.0
-        health[H_BAD] += 1.0
-        health[H_FAULT] = 1.0
-    else:
-        health[H_OK] += 1.0
-        health[H_BAD] = 0.0
-        for i in range(3):
-            health[H_GOOD + i] = m[i]
-        if health[H_FAULT] != 0.0 and health[H_OK] >= recover:
-            health[H_FAULT] = 0.0
-    faulted = health[H_FAULT] != 0.0
-    # Offset-corrected readings; during a fault, the last good ones (never a bad one).
-    mc = tmp[N_CTRL:]
-    for j in range(3):
-        mc[j] = health[H_GOOD + j] if faulted else m[j]
-        if not (monitor or math.isfinite(mc[j])):
-            mc[j] = 0.0  # unmonitored (passive): a bad reading must not reach the state
-    mc[M_ACC] -= offsets[0]
-    mc[M_HEAD] -= offsets[1]
-    if math.isfinite(m[M_CMD]):  # a non-finite command holds the last finite one
-        health[H_CMD] = m[M_CMD]
-    mc[M_CMD] = health[H_CMD]
-    u_law = 0.0  # the control law's output
-    for i in range(N_CTRL):
-        u_law += Cu[i] * c[i]
-    for j in range(N_MEAS):
-        u_law += Du[j] * mc[j]
-    u_free = u_law
-    if faulted:
-        u_free = 0.0
-        for i in range(N_CTRL):
-            u_free += Fu[i] * c[i]
-    u = min(max(u_free, -u_max), u_max)
-    du = rate_max * h
-    u = min(max(u, u_prev - du), u_prev + du)
-    if faulted or (anti_windup and u != u_free):
-        # Back-calculation: move u_c so that the control law's output equals u.
-        c[CU] += u - u_law
-    for i in range(N_CTRL):
-        if faulted and i != CVTD and i != CATD:
-            tmp[i] = c[i]  # hold the estimator and u_c; only the reference runs
-            continue
-        acc = 0.0
-        for j in range(N_CTRL):
-            acc += Ad[i, j] * c[j]
-        for j in range(N_MEAS):
-            if faulted and j != M_CMD:
-                continue  # the reference only needs the command
-            acc += Bd[i, j] * mc[j]
-        tmp[i] = acc
-    for i in range(N_CTRL):
-        c[i] = tmp[i]
-    return u
-
-
-class Controller:
-    """The sampled controller as a small object: ``reset()``, ``calibrate()``, ``step()``.
-
-    Parameters
-    ----------
-    design : DiscreteDesign
-        The discretised controller (see :func:`design`).
+    Raises
+    ------
+    ParameterError
+        If ``controller.sample_rate`` is not a finite rate > 0 Hz.
 
     Examples
     --------
     >>> from scanvib.config.params import PRESETS
-    >>> ctrl = Controller(design(PRESETS["paper"], sample_rate=1000.0))
-    >>> ctrl.calibrate(drive_acc=[0.01, 0.03], head_acc=[-0.02, 0.0])
-    >>> u = ctrl.step(drive_vel=0.0, drive_acc=0.0, head_acc=0.0, command=0.05)
+    >>> d = design_discrete(PRESETS["mems"])
+    >>> d.period, d.spike, d.monitor
+    (0.001, 10.0, True)
     """
+    return design(config, config.controller.sample_rate, **limits(config))
 
-    def __init__(self, design: DiscreteDesign) -> None:
-        self.design = design
-        self.state = np.zeros(N_CTRL)
-        self.offsets = np.zeros(2)
-        self.health = np.zeros(N_HEALTH)
-        self._m = np.zeros(N_MEAS)
-        self._tmp = np.zeros(N_CTRL + N_MEAS)
-        self.u = 0.0
-        self.reset()
 
-    def reset(self) -> None:
-        """Zero the filters, the reference, the offset tracker and the fault monitor.
-
-        u_c returns to its initial value; the calibrated offsets are kept.
-        """
-        self.state[:] = 0.0
-        self.state[CU] = self.design.initial_u
-        self.health[:] = 0.0
-        self.u = self.design.initial_u
-
-    def calibrate(self, drive_acc: ArrayLike, head_acc: ArrayLike) -> None:
-        """Set the accelerometer offsets from readings taken at standstill, m/s².
-
-        With the drive at rest both true accelerations are zero, so the mean
-        reading of each accelerometer is its offset. Non-finite readings are
-        ignored; with none left the offset stays as it was.
-        """
-        for i, readings in enumerate((drive_acc, head_acc)):
-            values = np.asarray(readings, dtype=float)
-            values = values[np.isfinite(values)]
-            if values.size:
-                self.offsets[i] = float(np.mean(values))
-
-    @property
-    def fault(self) -> bool:
-        """True while the sensor-fault fallback is active."""
-        return bool(self.health[H_FAULT])
-
-    def step(self, drive_vel: float, drive_acc: float, head_acc: float, command: float) -> float:
-        """Advance one sample with the raw readings (SI units; NaN = missing); return u[k]."""
-        d, m = self.design, self._m
-        m[M_VEL], m[M_ACC], m[M_HEAD], m[M_CMD] = drive_vel, drive_acc, head_acc, command
-        self.u = controller_step(
-            self.state, m, self.u, d.Ad, d.Bd, d.Cu, d.Du, d.Fu, d.period, d.u_max, d.rate_max,
-            d.anti_windup, d.spike, d.stuck, d.clip, d.recover, d.monitor, self.offsets,
-            self.health, self._tmp,
-        )  # fmt: skip
-        return self.u
+#: The former name of :func:`design_discrete`, kept for its callers.
+design_discrete = design_discrete

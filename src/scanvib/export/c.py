@@ -1,9 +1,9 @@
 """``scanvib export-c``: the sampled controller as portable C99, with test vectors.
 
-:func:`export_c` writes the C of :func:`scanvib.discrete.sampled.design_from_config` (texts in
+:func:`export_c` writes the C of :func:`scanvib.discrete.sampled.design_discrete` (texts in
 :mod:`scanvib.export.templates`), ``README.md``, ``manifest.json`` and test vectors: a
 closed-loop :func:`scanvib.sim.simulate.simulate` run (:func:`vector_scenario`) replayed
-through :class:`scanvib.discrete.sampled.Controller`, which must reproduce every u bit for bit.
+through :class:`scanvib.discrete.controller.Controller`, which must reproduce every u bit for bit.
 
 Saturation must be in the vectors: with ``actuator.u_max = inf`` the export sets u_max
 to half the test run's peak |u| (2 digits) and says so; a finite u_max the run does not
@@ -23,14 +23,16 @@ import math
 import os
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from numbers import Real
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from scanvib.config.params import MEMS_SENSORS, Config
+from scanvib.discrete.controller import Controller
 from scanvib.discrete.sample_rate import check_sample_rate
-from scanvib.discrete.sampled import Controller, DiscreteDesign, design_from_config
+from scanvib.discrete.sampled import DiscreteDesign, design_discrete
 from scanvib.errors import OutputError, ParameterError
 from scanvib.export import templates as tpl
 from scanvib.export.templates import Precision
@@ -41,6 +43,24 @@ from scanvib.sim.hybrid import SAMPLE_COLUMNS
 from scanvib.sim.simulate import simulate
 from scanvib.version import __version__
 
+__all__ = [
+    "EXAMPLE",
+    "MANIFEST",
+    "PRECISIONS",
+    "README",
+    "VECTORS",
+    "VECTOR_COLUMNS",
+    "Vectors",
+    "check_writable",
+    "design_id",
+    "export_c",
+    "float32_estimate",
+    "make_vectors",
+    "render_readme",
+    "vector_scenario",
+    "vectors_text",
+]
+
 #: float64: 1e-9 of |u| (floor 1e-3 u_max); float32: 1e-3 of u_max (see float32_estimate).
 PRECISIONS = {
     "float64": Precision("float64", "double", 1e-9, 1e-3),
@@ -50,17 +70,16 @@ VECTORS, README, MANIFEST = "vectors.csv", "README.md", "manifest.json"
 VECTOR_COLUMNS = (*SAMPLE_COLUMNS, "fault", "saturated")
 
 
-def parse_sample_rate(text: str | float) -> float:
-    """The sample rate in Hz: a finite number > 0, else ParameterError."""
-    try:
-        rate = float(text)
-    except (TypeError, ValueError):
+def _rate(value: Any) -> float:
+    """A sample rate in Hz: a finite number > 0, else ParameterError naming the field."""
+    if isinstance(value, bool) or not isinstance(value, Real):
         raise ParameterError(
-            f"controller.sample_rate = {text!r} is invalid; allowed: a number > 0 Hz"
-        ) from None
+            f"controller.sample_rate = {value!r} is invalid; allowed: a number > 0 Hz"
+        )
+    rate = float(value)
     if not (math.isfinite(rate) and rate > 0.0):
         raise ParameterError(
-            f"controller.sample_rate = {text!r} is out of range; allowed: finite > 0 Hz"
+            f"controller.sample_rate = {value!r} is out of range; allowed: finite > 0 Hz"
         )
     return rate
 
@@ -133,8 +152,8 @@ def make_vectors(config: Config) -> Vectors:
         scenario = scenario.with_values("reference", speed=speed)
         notes.append(f"the test run commands {speed:.4g} m/s to reach u_max = {u_max:g}")
         samples, peak = _run(scenario)
-    design = design_from_config(config)
-    if design_id(design) != design_id(design_from_config(scenario)):  # pragma: no cover
+    design = design_discrete(config)
+    if design_id(design) != design_id(design_discrete(scenario)):  # pragma: no cover
         raise AssertionError("the vector scenario changed the design")
     ctrl = Controller(design)
     rate, duration = config.controller.sample_rate, scenario.simulation.duration
@@ -178,21 +197,25 @@ def check_writable(path: str | Path) -> None:
 
 def export_c(
     config: Config,
-    sample_rate: str | float | None,
     out: str | Path,
+    *,
+    sample_rate: float | None = None,
     precision: str = "float64",
     warn: Callable[[str], None] | None = None,
 ) -> tuple[list[Path], Vectors]:
     """Check the inputs, make the vectors, then write every file of the export.
 
+    Writes ``scanvib_ctrl.h``, ``scanvib_ctrl.c``, ``test_vectors.c``,
+    ``vectors.csv``, ``README.md`` and ``manifest.json`` into ``out``.
+
     Parameters
     ----------
     config : Config
         Design and plant (``controller.sample_rate`` is replaced by ``sample_rate``).
-    sample_rate : str, float or None
-        Controller sample rate f_s, Hz (None: the configuration's).
     out : str or pathlib.Path
         Output folder (made if needed; files of the same names are replaced).
+    sample_rate : float, optional
+        Controller sample rate f_s, Hz (None: the configuration's).
     precision : {'float64', 'float32'}
         The C type of every signal and constant.
     warn : callable, optional
@@ -205,8 +228,26 @@ def export_c(
     Raises
     ------
     ScanvibError
-        ParameterError (bad or too low sample rate), OutputError (folder not writable),
-        both before anything is written; SimulationError if the vector run diverges.
+        ParameterError (bad or too low sample rate, naming
+        ``controller.sample_rate``), OutputError (folder not writable), both
+        before anything is written; SimulationError if the vector run diverges.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> from scanvib.config.params import PRESETS
+    >>> config = PRESETS["mems"].with_values("simulation", duration=0.5, window_start=0.2)
+    >>> files, vectors = export_c(config, pathlib.Path(tempfile.mkdtemp()) / "ctrl",
+    ...                           sample_rate=1000.0)
+    >>> sorted(f.name for f in files)  # doctest: +NORMALIZE_WHITESPACE
+    ['README.md', 'manifest.json', 'scanvib_ctrl.c', 'scanvib_ctrl.h', 'test_vectors.c',
+     'vectors.csv']
+    >>> vectors.summary["samples"]
+    500
+    >>> export_c(config, "ctrl", sample_rate=-1.0)
+    Traceback (most recent call last):
+    ...
+    scanvib.errors.ParameterError: controller.sample_rate = -1.0 is out of range; ...
     """
     if precision not in PRECISIONS:
         raise ParameterError(f"precision {precision!r} is invalid; allowed: float64, float32")
@@ -214,7 +255,7 @@ def export_c(
         raise ParameterError(
             "controller.sample_rate = 0 (continuous) cannot be exported; allowed: > 0 Hz"
         )
-    rate = parse_sample_rate(config.controller.sample_rate if sample_rate is None else sample_rate)
+    rate = _rate(config.controller.sample_rate if sample_rate is None else sample_rate)
     config = config.with_values("controller", sample_rate=rate)
     check_run(vector_scenario(config), what=f"controller.sample_rate = {rate:g} Hz")
     rate_check = check_sample_rate(config)
@@ -222,7 +263,7 @@ def export_c(
     if rate_check["warning"] and warn is not None:
         warn(rate_check["warning"])
     v = make_vectors(config)
-    design, prec = design_from_config(v.config), PRECISIONS[precision]
+    design, prec = design_discrete(v.config), PRECISIONS[precision]
     ident = design_id(design)  # the same for both precisions
     info = {"version": __version__, "design_id": ident, "bt_mt": f"{config.plant.bt_mt:g}",
             "u_floor": tpl.literal(prec.floor * design.u_max, False)}  # fmt: skip

@@ -51,6 +51,7 @@ cluster-robust sandwich with one cluster per shooting segment
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -60,6 +61,18 @@ from scipy.optimize import least_squares
 from scanvib.identify.base import Z95, Calibration, Estimate, effective_n
 from scanvib.identify.logs import Log
 from scanvib.identify.segments import NAMES, Prepared, noise_sigma, prepare, simulate_segments
+
+__all__ = [
+    "D_GRID",
+    "N_GLOBAL",
+    "N_THETA",
+    "VEL_STRIDE",
+    "FitResult",
+    "Problem",
+    "refine",
+    "segment_ids",
+    "starting_points",
+]
 
 N_THETA = len(NAMES)
 #: θ, then the head gain γ.
@@ -310,7 +323,7 @@ class FitResult:
 def refine(
     logs: list[Log], cals: list[Calibration], stills: list[np.ndarray], start: dict[str, float],
     f_mode: float, delay: int = 0, sigma_vel: float = 1e-5, max_wh: float = 0.1,
-    max_nfev: int = 40,
+    max_nfev: int = 40, on_evaluation: Callable[[], None] | None = None,
 ) -> FitResult:  # fmt: skip
     """Fit θ, γ, the offsets and the segment states to the logs (module docstring).
 
@@ -331,6 +344,10 @@ def refine(
         Largest ω·dt of an RK4 step (ω = √(k_s/m_s)); sets the sub-steps.
     max_nfev : int
         Largest number of residual evaluations of ``least_squares``.
+    on_evaluation : callable, optional
+        Called after each evaluation of the residual: one per starting point
+        (:func:`starting_points`), then one per ``least_squares`` evaluation
+        (a progress bar counts them).
     """
     ks0 = start["ks_ms"]
     n_sub = max(1, math.ceil(math.sqrt(ks0) * max(log.period for log in logs) / max_wh))
@@ -342,18 +359,15 @@ def refine(
     sigma_rel, sigma_vel = max(sigma_rel, 1e-6), max(sigma_vel, 1e-7 * vmax, 1e-12)
     peak = max(float(np.percentile(np.abs(c.head(g) - c.drive(g)), 99.9))
                for g, c in zip(logs, cals, strict=True))  # fmt: skip
-    candidates = (
-        [start]
-        if "d" in start
-        else [{"cs_ms": 0.1 * math.sqrt(ks0), **start, "d": share * peak} for share in D_GRID]
-    )
+    tick = on_evaluation or (lambda: None)
     best = None
-    for values in candidates:
+    for values in starting_points(start, peak):
         preps = [prepare(log, cal, delay, f_mode, values, n_sub)
                  for log, cal in zip(logs, cals, strict=True)]  # fmt: skip
         problem = Problem(preps, sigma_rel, sigma_vel, ks0, n_sub)
         y0 = problem.pack(values, 1.0, np.zeros(len(logs)))
         r = problem.residual(y0)
+        tick()
         if best is None or r @ r < best[0]:
             best = (float(r @ r), values, problem)
     assert best is not None
@@ -368,9 +382,37 @@ def refine(
     lower[:N_GLOBAL] = [1e-9, 0.0, 1e-9, 0.0, 0.0, 0.5]
     upper[N_THETA] = 2.0
     y0 = np.clip(y0, lower, upper)
-    fit = least_squares(problem.residual, y0, jac=problem.jac, bounds=(lower, upper),
+
+    def residual(y: np.ndarray) -> np.ndarray:
+        r = problem.residual(y)
+        tick()
+        return r
+
+    fit = least_squares(residual, y0, jac=problem.jac, bounds=(lower, upper),
                         x_scale=1.0, max_nfev=max_nfev)  # fmt: skip
     return _result(problem, fit, v0)
+
+
+def starting_points(start: dict[str, float], peak: float) -> list[dict[str, float]]:
+    """The starting ratios :func:`refine` evaluates before fitting from the best one.
+
+    ``start`` itself when it has ``d`` (stage 3 measured it), else ``start`` with
+    each d of :data:`D_GRID` × ``peak`` (the 99.9th percentile of |rel_acc|, m/s²)
+    and, if missing, c_s/m_s = 0.1·√(k_s/m_s).
+
+    Examples
+    --------
+    >>> from scanvib.identify.fit import D_GRID, starting_points
+    >>> start = {"bt_mt": 0.55, "ct_mt": 0.55, "ks_ms": 2500.0, "cs_ms": 1.9}
+    >>> len(starting_points(start, peak=2.0)) == len(D_GRID)
+    True
+    >>> starting_points({**start, "d": 0.9}, peak=2.0) == [{**start, "d": 0.9}]
+    True
+    """
+    if "d" in start:
+        return [start]
+    ks0 = start["ks_ms"]
+    return [{"cs_ms": 0.1 * math.sqrt(ks0), **start, "d": share * peak} for share in D_GRID]
 
 
 def _result(problem: Problem, fit: Any, start: dict[str, float]) -> FitResult:

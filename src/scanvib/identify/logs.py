@@ -47,9 +47,7 @@ held) with a :class:`LogWarning` that says by how much the steps varied.
 
 from __future__ import annotations
 
-import csv
 import math
-import stat
 import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -59,7 +57,36 @@ import numpy as np
 
 from scanvib.errors import ConfigError
 from scanvib.io.files import write_csv
+from scanvib.io.tables import read_table
 from scanvib.sim.budget import check_cost, format_bytes, memory_limit, time_limit
+
+__all__ = [
+    "BYTES_PER_FILE_BYTE",
+    "DEFAULT_LIMIT",
+    "LOG_COLUMNS",
+    "MAX_GAP",
+    "MAX_RATE",
+    "MIN_RATE",
+    "MIN_ROWS",
+    "OPTIONAL_COLUMNS",
+    "SECONDS_PER_FILE_BYTE",
+    "UNIFORM_TOL",
+    "UNITS",
+    "VALUE_LIMITS",
+    "Log",
+    "LogError",
+    "LogWarning",
+    "check_rate",
+    "check_values",
+    "log_from_samples",
+    "parse_columns",
+    "read_columns",
+    "read_input",
+    "read_log",
+    "size_check",
+    "uniform",
+    "write_log",
+]
 
 #: Required columns, in file order.
 LOG_COLUMNS = ("t", "u", "drive_vel", "drive_acc", "head_acc")
@@ -170,121 +197,54 @@ def parse_columns(items: Sequence[str] | None) -> dict[str, str]:
     return out
 
 
-def check_file_size(path: Path, what: str = "log") -> int:
-    """Refuse a file that is not a regular file or too big to read (before reading it).
+def size_check(name: str, what: str = "log") -> Callable[[int], None]:
+    """The check of a file's size before it is read (for :func:`scanvib.io.tables.read_table`).
 
-    Returns its size in bytes.
+    The returned callable takes the size in bytes and raises
+    :class:`~scanvib.errors.ParameterError` if reading the file would take
+    more memory or time than :func:`scanvib.sim.budget.check_cost` allows
+    (:data:`BYTES_PER_FILE_BYTE`, :data:`SECONDS_PER_FILE_BYTE`).
 
-    Raises
-    ------
-    LogError
-        If the file cannot be inspected or is not a regular file.
-    ParameterError
-        If reading it would take more memory or time than
-        :func:`scanvib.sim.budget.check_cost` allows.
+    Examples
+    --------
+    >>> from scanvib.identify.logs import size_check
+    >>> size_check("rig.csv")(1_000_000)  # 1 MB: affordable
     """
-    name = str(path)
-    try:
-        info = path.stat()
-    except OSError as exc:
-        raise LogError(f"{what} {name!r} cannot be read: {exc.strerror}") from None
-    if not stat.S_ISREG(info.st_mode):
-        raise LogError(f"{what} {name!r} is not a regular file; allowed: a CSV file")
-    size = int(info.st_size)
-    largest = min(memory_limit() / BYTES_PER_FILE_BYTE, time_limit() / SECONDS_PER_FILE_BYTE)
-    check_cost(
-        f"{what} {name!r} ({format_bytes(size)})",
-        nbytes=size * BYTES_PER_FILE_BYTE,
-        seconds=size * SECONDS_PER_FILE_BYTE,
-        allowed=f"a file of at most {format_bytes(largest)} on this machine; split the log",
-    )
-    return size
+
+    def check(size: int) -> None:
+        largest = min(memory_limit() / BYTES_PER_FILE_BYTE, time_limit() / SECONDS_PER_FILE_BYTE)
+        check_cost(
+            f"{what} {name!r} ({format_bytes(size)})",
+            nbytes=size * BYTES_PER_FILE_BYTE,
+            seconds=size * SECONDS_PER_FILE_BYTE,
+            allowed=f"a file of at most {format_bytes(largest)} on this machine; split the log",
+        )
+
+    return check
 
 
-def _read_rows(path: Path) -> tuple[list[str], list[list[str]]]:
-    name = str(path)
-    check_file_size(path)
-    try:
-        raw = path.read_bytes()
-    except OSError as exc:
-        raise LogError(f"log {name!r} cannot be read: {exc.strerror}") from None
-    if b"\x00" in raw:
-        raise LogError(f"log {name!r} is a binary file (it holds NUL bytes); allowed: a text CSV")
-    try:
-        text = raw.decode("utf-8-sig")  # a leading byte-order mark is dropped
-    except UnicodeDecodeError as exc:
-        raise LogError(
-            f"log {name!r} is not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset {exc.start}); "
-            "allowed: a UTF-8 CSV file"
-        ) from None
-    del raw
-    lines = [ln for ln in text.splitlines() if ln.strip() and not ln.lstrip().startswith("#")]
-    del text
-    try:
-        rows = list(csv.reader(lines))
-    except csv.Error as exc:
-        raise LogError(f"log {name!r} is not a valid CSV file ({exc})") from None
-    if not rows:
-        raise LogError(f"log {name!r} is empty")
-    return [h.strip() for h in rows[0]], rows[1:]
-
-
-def read_table(
+def read_columns(
     path: str | Path,
     required: Sequence[str],
     optional: Sequence[str] = (),
     columns: dict[str, str] | None = None,
     min_rows: int = MIN_ROWS,
 ) -> dict[str, np.ndarray]:
-    """Read the named columns of a CSV file, with every refusal of the module docstring.
+    """Read the named columns of a log-like CSV file, with every refusal of the module docstring.
 
-    Returns name → values; time is checked to increase strictly (column ``t``),
-    every value to lie in its column's range (:data:`VALUE_LIMITS`).
+    The reading is :func:`scanvib.io.tables.read_table`'s; returns name → values.
+    Time is checked to increase strictly (column ``t``), every value to lie in
+    its column's range (:data:`VALUE_LIMITS`).
     """
     path = Path(path)
     name = str(path)
-    header, rows = _read_rows(path)
-    columns = columns or {}
-    index: dict[str, int] = {}
-    for col in (*required, *optional):
-        wanted = columns.get(col, col)
-        if wanted in header:
-            index[col] = header.index(wanted)
-        elif col in required:
-            hint = f"; map one with --columns {col}=NAME" if col not in columns else ""
-            raise LogError(
-                f"log {name!r} has no column {wanted!r} (header: {','.join(header)}){hint}"
-            )
-    cols = list(index)
-    limits = [VALUE_LIMITS.get(col, DEFAULT_LIMIT) for col in cols]
-    data = np.empty((len(rows), len(index)))
-    for i, row in enumerate(rows):
-        if len(row) != len(header):
-            raise LogError(
-                f"log {name!r}: row {i + 1} has {len(row)} fields, the header has {len(header)}"
-            )
-        for j, k in enumerate(index.values()):
-            try:
-                value = float(row[k])
-            except ValueError:
-                raise LogError(
-                    f"log {name!r}: row {i + 1}, column {header[k]!r} = {row[k]!r} is not a number"
-                ) from None
-            if not math.isfinite(value):
-                raise LogError(
-                    f"log {name!r}: row {i + 1} has a non-finite value in column "
-                    f"{header[k]!r} ({row[k].strip()}); remove or repair the row"
-                )
-            if abs(value) > limits[j]:
-                col = cols[j]
-                raise LogError(
-                    f"log {name!r}: row {i + 1}, column {header[k]!r} = {row[k].strip()} is out "
-                    f"of range; allowed: |{col}| <= {limits[j]:g} {UNITS.get(col, '')}".rstrip()
-                )
-            data[i, j] = value
-    if len(rows) < min_rows:
-        raise LogError(f"log {name!r} has {len(rows)} rows; at least {min_rows} are needed")
-    out = {col: data[:, j] for j, col in enumerate(index)}
+    table = read_table(
+        path, required, optional=optional, rename=columns, where=f"log {name!r}",
+        min_rows=min_rows, limits={**VALUE_LIMITS, "*": DEFAULT_LIMIT}, units=UNITS,
+        hint="; map one with --columns {name}=NAME", check_size=size_check(name),
+        error=LogError,
+    )  # fmt: skip
+    out = dict(table.columns)
     step = np.diff(out["t"])
     bad = np.flatnonzero(step <= 0.0)
     if bad.size:
@@ -362,8 +322,35 @@ def read_log(
     warn : callable, optional
         Receives the resampling warning text (default: :func:`warnings.warn`
         with :class:`LogWarning`).
+
+    Returns
+    -------
+    Log
+        The columns in SI units, uniformly sampled.
+
+    Raises
+    ------
+    LogError
+        With one line naming the file (and the row and column), for every
+        refusal of the module docstring.
+
+    Examples
+    --------
+    A three-row log at 1 kHz whose head accelerometer is exported as ``accel_x``:
+
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from scanvib.identify.logs import read_log
+    >>> rows = ["t,u,drive_vel,drive_acc,accel_x", "0,0,0,0.1,0.2", "0.001,1,0,0.1,0.3",
+    ...         "0.002,1,0.0005,0.6,0.1"]
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     path = Path(folder) / "rig.csv"
+    ...     _ = path.write_text("\\n".join(rows) + "\\n")
+    ...     log = read_log(path, {"head_acc": "accel_x"}, min_rows=3)
+    >>> log.n, round(log.rate), log.rel_acc.round(3).tolist()
+    (3, 1000, [0.1, 0.2, -0.5])
     """
-    values = read_table(path, LOG_COLUMNS, OPTIONAL_COLUMNS, columns, min_rows)
+    values = read_columns(path, LOG_COLUMNS, OPTIONAL_COLUMNS, columns, min_rows)
     values, jitter = uniform(values, ("u",), str(path), warn)
     return Log(
         t=values["t"], u=values["u"], drive_vel=values["drive_vel"],
@@ -375,7 +362,7 @@ def read_log(
 def check_values(log: Log) -> None:
     """Refuse a log (read or built in memory) with a non-finite or out-of-range value.
 
-    The same ranges as :func:`read_table` (:data:`VALUE_LIMITS`); rows count from 1.
+    The same ranges as :func:`read_columns` (:data:`VALUE_LIMITS`); rows count from 1.
 
     Raises
     ------
@@ -407,7 +394,7 @@ def read_input(
     path: str | Path, warn: Callable[[str], None] | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """Read a ``t,u`` input file (a test plan), with the same checks; u is held."""
-    values = read_table(path, ("t", "u"), min_rows=2)
+    values = read_columns(path, ("t", "u"), min_rows=2)
     values, _ = uniform(values, ("u",), str(path), warn)
     return values["t"], values["u"]
 

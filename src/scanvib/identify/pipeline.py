@@ -68,8 +68,9 @@ from scanvib.errors import ScanvibError
 from scanvib.identify import spring
 from scanvib.identify.base import Estimate, IdentifyError
 from scanvib.identify.drive import DriveFit, fit_drive, shift, standstill
-from scanvib.identify.fit import refine
+from scanvib.identify.fit import refine, starting_points
 from scanvib.identify.logs import Log
+from scanvib.io.progress import progress_bar
 
 __all__ = ["Identification", "calibrated_half_width", "check_estimates", "identify"]
 
@@ -223,8 +224,28 @@ def check_estimates(theta: dict[str, Estimate]) -> None:
         raise IdentifyError(f"the identified plant is out of range: {exc}") from None
 
 
-def identify(logs: list[Log], base: Config, max_nfev: int = 40) -> Identification:
+def identify(
+    logs: list[Log], base: Config, max_nfev: int = 40, progress: bool | None = None
+) -> Identification:
     """Identify the plant from ``logs`` (module docstring); ``base`` gives the other sections.
+
+    Parameters
+    ----------
+    logs : list of Log
+        The logs (:func:`scanvib.identify.logs.read_log`), one plant.
+    base : Config
+        The configuration whose plant is identified; its other sections are kept.
+    max_nfev : int
+        Largest number of residual evaluations of the refinement (stage 4).
+    progress : bool or None
+        A bar on standard error that names the stage and counts the
+        refinement's evaluations (each simulates every log): ``None`` on a
+        terminal outside CI, ``True``/``False`` forced.
+
+    Returns
+    -------
+    Identification
+        The estimates of every stage, the fit and the fitted configuration.
 
     Raises
     ------
@@ -234,12 +255,33 @@ def identify(logs: list[Log], base: Config, max_nfev: int = 40) -> Identificatio
     LogError, ParameterError
         For logs at a rate or of a size the identification cannot take
         (:func:`check_logs`).
+
+    Examples
+    --------
+    A log of a simulated rig at 200 Hz with ideal sensors playing a test plan
+    (:func:`scanvib.identify.testplan.make_plan`); its plant comes back:
+
+    >>> from scanvib.config.params import Config
+    >>> from scanvib.identify.logs import log_from_samples
+    >>> from scanvib.identify.pipeline import identify
+    >>> from scanvib.identify.testplan import make_plan
+    >>> from scanvib.sim.openloop import play
+    >>> rig = Config().with_values("plant", ks_ms=900.0, cs_ms=2.0, d=0.5, bt_mt=0.7,
+    ...                            ct_mt=0.9).with_values("controller", sample_rate=200.0)
+    >>> plan = make_plan(rig, u_max=4.0, speed_max=0.1, duration=13.2)
+    >>> log = log_from_samples(play(rig, plan.t, plan.u).samples)
+    >>> found = identify([log], Config(), max_nfev=3)
+    >>> {name: round(e.value, 2) for name, e in found.estimates.items()}
+    {'bt_mt': 0.7, 'ct_mt': 0.9, 'ks_ms': 900.0, 'cs_ms': 2.0, 'd': 0.5}
+    >>> found.config.plant.ks_ms == found.estimates["ks_ms"].value
+    True
     """
     check_logs(logs)
-    with np.errstate(all="ignore"), warnings.catch_warnings():
+    bar = progress_bar(max_nfev, "identify", progress, unit="evaluation")
+    with bar, np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
         try:
-            return _identify(logs, base, max_nfev)
+            return _identify(logs, base, max_nfev, bar)
         except (np.linalg.LinAlgError, FloatingPointError, ZeroDivisionError) as exc:
             raise IdentifyError(
                 f"the logs are numerically degenerate for the identification ({exc}); check "
@@ -286,13 +328,15 @@ def check_logs(logs: list[Log]) -> None:
     )
 
 
-def _identify(logs: list[Log], base: Config, max_nfev: int) -> Identification:
+def _identify(logs: list[Log], base: Config, max_nfev: int, bar: Any) -> Identification:
     notes: list[str] = []
+    bar.set_postfix_str("stage 1: drive, Eq. (1)")
     drive = fit_drive(logs)
     cals = drive.calibrations
     stills = [standstill(log) for log in logs]
     if not all(s.any() for s in stills):
         notes.append("a log does not start at standstill: the head offset is only fitted")
+    bar.set_postfix_str("stages 2-3: spring mode and dead zone")
     spectrum = spring.welch_peak(logs, cals)
     f_mode = spectrum["f_peak_hz"]
     ring: dict[str, Any] = {}
@@ -319,7 +363,10 @@ def _identify(logs: list[Log], base: Config, max_nfev: int) -> Identification:
     except IdentifyError as exc:
         start.pop("d", None)
         notes.append(f"ring-down analysis incomplete ({exc}); the fit starts d from a grid")
-    fit = refine(logs, cals, stills, start, f_mode, drive.delay, drive.rms, max_nfev=max_nfev)
+    bar.total = len(starting_points(start, 0.0)) + max_nfev
+    bar.set_postfix_str("stage 4: refinement")
+    fit = refine(logs, cals, stills, start, f_mode, drive.delay, drive.rms, max_nfev=max_nfev,
+                 on_evaluation=lambda: bar.update(1))  # fmt: skip
     clipped = sum(int((~m).sum()) for m in fit.masks)
     if clipped:
         notes.append(f"{clipped} samples at an accelerometer's full scale were left out of the "
@@ -332,5 +379,6 @@ def _identify(logs: list[Log], base: Config, max_nfev: int) -> Identification:
     plant = replace(base.plant, linear=False, friction="deadzone",
                     **{n: e.value for n, e in theta.items()})  # fmt: skip
     config = replace(base, plant=plant)
+    bar.set_postfix_str("free runs of the fitted plant")
     runs = [free_run(config, log, fit, i, drive.delay) for i, log in enumerate(logs)]
     return Identification(logs, drive, spectrum, stage3, fit, runs, config, notes)

@@ -2,7 +2,7 @@
 
 :func:`replay` feeds the recorded readings of a log (:mod:`scanvib.identify.logs`),
 sample by sample, to the one sampled controller of the project
-(:class:`scanvib.discrete.sampled.Controller`, designed from the configuration at the
+(:class:`scanvib.discrete.controller.Controller`, designed from the configuration at the
 log's sample rate) and records what it would have commanded. The loop is
 open: the commands do not act on the recording, so this shows what the
 controller sees on real data (its estimate of the relative velocity, its
@@ -64,7 +64,8 @@ import numpy as np
 
 from scanvib.config import sensor_limits
 from scanvib.config.params import Config
-from scanvib.discrete.sampled import CATD, CQ1, CQ2, CVTD, Controller, design, limits
+from scanvib.discrete.controller import Controller
+from scanvib.discrete.sampled import CATD, CQ1, CQ2, CVTD, design, limits
 from scanvib.errors import ParameterError
 from scanvib.identify.logs import VALUE_LIMITS, Log, check_rate, check_values
 from scanvib.model.controller import error_signals

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 import numpy as np
 from numba import njit
@@ -32,59 +33,96 @@ from numba import njit
 from scanvib.identify.base import Calibration, lowpass
 from scanvib.identify.logs import Log
 from scanvib.identify.spring import clipped_mask, lobes
-from scanvib.model.loop import N_PARAMS, P_BT, P_CS, P_CT, P_D, P_KS
+from scanvib.model.loop import LOOP_DTYPE
 from scanvib.model.plant import drive_acceleration, relative_acceleration, spring_acceleration
+from scanvib.sim.borrowing import borrow
+from scanvib.sim.runge_kutta import RK4, rk_step
 
-#: Plant ratios, in the order of :func:`pack_plant`.
+__all__ = [
+    "HORIZON",
+    "MAX_SEGMENT",
+    "NAMES",
+    "N_Y",
+    "Branch",
+    "Prepared",
+    "SegmentOutputs",
+    "branch_rates",
+    "noise_sigma",
+    "pack_plant",
+    "prepare",
+    "regime_of",
+    "shoot",
+    "simulate_segments",
+    "step",
+]
+
+#: Plant ratios, the fields of :func:`pack_plant` (names of the configuration's keys).
 NAMES = ("bt_mt", "ct_mt", "ks_ms", "cs_ms", "d")
 #: Spacing of the segment starts at peaks, s (at least two mode periods).
 HORIZON = 0.3
 #: Longest segment, s (at least three mode periods).
 MAX_SEGMENT = 1.0
+#: The state of a segment step, (ẋ_t, x̃_s, x̃̇_s).
+N_Y = 3
+#: Work rows of :func:`step`: the RK4 stages (RK4.b.size + 1) and a trial state.
+_WORK_ROWS = RK4.b.size + 2
 
 
-def pack_plant(values: dict[str, float]) -> np.ndarray:
-    """Parameter vector of :func:`scanvib.model.loop.pack` carrying only the plant ratios."""
-    p = np.zeros(N_PARAMS)
-    for index, name in zip((P_BT, P_CT, P_KS, P_CS, P_D), NAMES, strict=True):
-        p[index] = values[name]
+def pack_plant(values: dict[str, float]) -> np.void:
+    """A loop parameter record (:func:`scanvib.model.loop.pack`) carrying only the plant ratios.
+
+    Examples
+    --------
+    >>> p = pack_plant({"bt_mt": 0.55, "ct_mt": 0.55, "ks_ms": 2518.0, "cs_ms": 1.88, "d": 0.9})
+    >>> float(p["ks_ms"]), float(p["beta"])
+    (2518.0, 0.0)
+    """
+    p = np.zeros((), LOOP_DTYPE)[()]
+    for name in NAMES:
+        p[name] = values[name]
     return p
 
 
+class Branch(NamedTuple):
+    """The held input and the dead-zone branch a segment step follows.
+
+    Attributes
+    ----------
+    u : float
+        Input held over the step, input units.
+    p : numpy.void
+        Plant ratios (:func:`pack_plant`).
+    regime : int
+        1: g > d (f = g - d); -1: g < -d (f = g + d); 0: stuck (f = 0).
+    """
+
+    u: float
+    p: Any
+    regime: int
+
+
 @njit(cache=True, inline="always")
-def rates(
-    vel: float, xs: float, vs: float, u: float, bt: float, ct: float, ks: float, cs: float,
-    d: float, regime: int,
-) -> tuple[float, float]:  # fmt: skip
+def branch_rates(vel: float, xs: float, vs: float, br: Branch) -> tuple[float, float]:
     """(ẍ_t, x̃̈_s) of Eqs. (1)-(3) on one branch of the dead zone.
 
-    ``regime`` 1: g > d (f = g - d); -1: g < -d (f = g + d); 0: stuck (f = 0).
     This is :func:`scanvib.model.plant.deadzone` with the branch given rather than
     picked by g, so that a branch can be followed up to its boundary.
     """
-    acc = drive_acceleration(vel, u, bt, ct)  # Eq. (1)
+    p = br.p
+    acc = drive_acceleration(vel, br.u, p.bt_mt, p.ct_mt)  # Eq. (1)
     f = 0.0
-    if regime != 0:
-        f = spring_acceleration(xs, vs, ks, cs) - regime * d  # Eq. (3), sliding
+    if br.regime != 0:
+        f = spring_acceleration(xs, vs, p.ks_ms, p.cs_ms) - br.regime * p.d  # Eq. (3), sliding
     return acc, relative_acceleration(f, acc)  # Eq. (2)
 
 
 @njit(cache=True, inline="always")
-def _rk4(
-    v: float, x: float, w: float, u: float, dt: float, bt: float, ct: float, ks: float,
-    cs: float, d: float, r: int,
-) -> tuple[float, float, float]:  # fmt: skip
-    """One classical RK4 step of (ẋ_t, x̃_s, x̃̇_s) on branch r."""
-    a1, r1 = rates(v, x, w, u, bt, ct, ks, cs, d, r)
-    w2 = w + 0.5 * dt * r1
-    a2, r2 = rates(v + 0.5 * dt * a1, x + 0.5 * dt * w, w2, u, bt, ct, ks, cs, d, r)
-    w3 = w + 0.5 * dt * r2
-    a3, r3 = rates(v + 0.5 * dt * a2, x + 0.5 * dt * w2, w3, u, bt, ct, ks, cs, d, r)
-    w4 = w + dt * r3
-    a4, r4 = rates(v + dt * a3, x + dt * w3, w4, u, bt, ct, ks, cs, d, r)
-    return (v + dt / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
-            x + dt / 6.0 * (w + 2.0 * w2 + 2.0 * w3 + w4),
-            w + dt / 6.0 * (r1 + 2.0 * r2 + 2.0 * r3 + r4))  # fmt: skip
+def _branch_rhs(y: np.ndarray, br: Branch, dy: np.ndarray) -> None:
+    """d/dt of (ẋ_t, x̃_s, x̃̇_s) on the branch, for :func:`scanvib.sim.runge_kutta.rk_step`."""
+    acc, rel = branch_rates(y[0], y[1], y[2], br)
+    dy[0] = acc
+    dy[1] = y[2]
+    dy[2] = rel
 
 
 @njit(cache=True, inline="always")
@@ -117,25 +155,29 @@ def _outside(g: float, r: int, d: float, tol: float) -> float:
 
 
 @njit(cache=True)
-def step(
-    v: float, x: float, w: float, r: int, u: float, dt: float, bt: float, ct: float,
-    ks: float, cs: float, d: float,
-) -> tuple[float, float, float, int]:  # fmt: skip
-    """Advance dt on branch r, stopping at each switch of the dead zone.
+def step(y_: np.ndarray, r: int, u: float, dt: float, p: Any, work_: np.ndarray) -> int:
+    """Advance y = (ẋ_t, x̃_s, x̃̇_s) by dt on branch r, in place, stopping at each switch.
 
     g over a step is the cubic Hermite interpolant of its values and slopes
     at both ends (current branch). The step leaves the branch at the first
     point where that cubic does: the end, or an interior extremum (a graze
     that returns within the step). The crossing before it is found by
     bisection; the step is redone up to it and continued on the new branch
-    (at most eight switches per step).
+    (at most eight switches per step). ``work``: scratch of shape (6, 3).
+    Returns the branch at the end.
     """
+    y, work = borrow(y_), borrow(work_)
+    ks, cs, d = p.ks_ms, p.cs_ms, p.d
+    rk, trial = work[: _WORK_ROWS - 1], work[_WORK_ROWS - 1]
     left = dt
     for _ in range(8):
-        v1, x1, w1 = _rk4(v, x, w, u, left, bt, ct, ks, cs, d, r)
+        for i in range(N_Y):
+            trial[i] = y[i]
+        rk_step(_branch_rhs, trial, Branch(u, p, r), left, RK4, rk, math.inf, N_Y)
+        x, w, x1, w1 = y[1], y[2], trial[1], trial[2]
         g0, g1 = -ks * x - cs * w, -ks * x1 - cs * w1
-        _, s0 = rates(v, x, w, u, bt, ct, ks, cs, d, r)
-        _, s1 = rates(v1, x1, w1, u, bt, ct, ks, cs, d, r)
+        _, s0 = branch_rates(y[0], x, w, Branch(u, p, r))
+        _, s1 = branch_rates(trial[0], x1, w1, Branch(u, p, r))
         m0, m1 = (-ks * w - cs * s0) * left, (-ks * w1 - cs * s1) * left
         tol = 1e-12 * (abs(d) + abs(g0) + 1.0)
         bad = 1.0 if _outside(g1, r, d, tol) > 0.0 else 2.0
@@ -155,7 +197,9 @@ def step(
             if 0.0 < th < bad and _outside(_hermite(th, g0, m0, g1, m1), r, d, tol) > 0.0:
                 bad = th
         if bad > 1.0:
-            return v1, x1, w1, r
+            for i in range(N_Y):
+                y[i] = trial[i]
+            return r
         pb = _hermite(bad, g0, m0, g1, m1)
         b = (d if pb > d else -d) if r == 0 else (d if r == 1 else -d)
         lo, hi = 0.0, bad
@@ -165,25 +209,45 @@ def step(
                 hi = th
             else:
                 lo = th
-        v, x, w = _rk4(v, x, w, u, hi * left, bt, ct, ks, cs, d, r)
+        rk_step(_branch_rhs, y, Branch(u, p, r), hi * left, RK4, rk, math.inf, N_Y)
         left -= hi * left
         r = 0 if r != 0 else (1 if b > 0.0 else -1)
         if left <= 1e-15 * dt:
             break
-    return v, x, w, r
+    return r
+
+
+class SegmentOutputs(NamedTuple):
+    """What :func:`shoot` writes (n samples, n_segments segments).
+
+    Attributes
+    ----------
+    head, drive, vel : numpy.ndarray
+        Per sample k, the head's own acceleration f (m/s²), the drive
+        acceleration (m/s²) and speed (m/s) at t_k, under u[k-1].
+    state : numpy.ndarray
+        (x̃_s, x̃̇_s) at t_k, shape (n, 2), m and m/s.
+    final : numpy.ndarray
+        (x̃_s, x̃̇_s) at the end of each segment, shape (n_segments, 2).
+    """
+
+    head: np.ndarray
+    drive: np.ndarray
+    vel: np.ndarray
+    state: np.ndarray
+    final: np.ndarray
 
 
 @njit(cache=True)
 def shoot(
-    p: np.ndarray, u: np.ndarray, starts: np.ndarray, ends: np.ndarray, y0: np.ndarray,
-    h: float, n_sub: int, head: np.ndarray, drive: np.ndarray, vel: np.ndarray,
-    state: np.ndarray, final: np.ndarray,
+    p: Any, u: np.ndarray, starts: np.ndarray, ends: np.ndarray, y0: np.ndarray, h: float,
+    n_sub: int, out: SegmentOutputs,
 ) -> int:  # fmt: skip
     """Simulate each segment [starts[j], ends[j]) from y0[j] = (ẋ_t, x̃_s, x̃̇_s).
 
     Parameters
     ----------
-    p : numpy.ndarray
+    p : numpy.void
         Plant parameters (:func:`pack_plant`).
     u : numpy.ndarray
         Input held over each sample, input units.
@@ -195,37 +259,35 @@ def shoot(
         Sample period, s.
     n_sub : int
         RK4 steps per sample.
-    head, drive, vel : numpy.ndarray
-        Out: per sample k, the head's own acceleration f (m/s²), the drive
-        acceleration (m/s²) and speed (m/s) at t_k, under u[k-1].
-    state : numpy.ndarray
-        Out: (x̃_s, x̃̇_s) at t_k, shape (n, 2).
-    final : numpy.ndarray
-        Out: (x̃_s, x̃̇_s) at the end of each segment, shape (n_segments, 2).
+    out : SegmentOutputs
+        Filled per sample and per segment.
 
     Returns
     -------
     int
         -1, or the sample at which a state left a generous bound.
     """
-    bt, ct, ks, cs, d = p[P_BT], p[P_CT], p[P_KS], p[P_CS], p[P_D]
+    ks, cs, d = p.ks_ms, p.cs_ms, p.d
+    head, drive, vel, state, final = out.head, out.drive, out.vel, out.state, out.final
+    work = np.empty((_WORK_ROWS, N_Y))
+    y = np.empty(N_Y)
     dt = h / n_sub
     for j in range(starts.size):
-        v, x, w = y0[j, 0], y0[j, 1], y0[j, 2]
-        r = regime_of(-ks * x - cs * w, d)
+        y[0], y[1], y[2] = y0[j, 0], y0[j, 1], y0[j, 2]
+        r = regime_of(-ks * y[1] - cs * y[2], d)
         for k in range(starts[j], ends[j]):
-            a, rel = rates(v, x, w, u[k - 1] if k > 0 else 0.0, bt, ct, ks, cs, d, r)
+            a, rel = branch_rates(y[0], y[1], y[2], Branch(u[k - 1] if k > 0 else 0.0, p, r))
             drive[k] = a
             head[k] = a + rel
-            vel[k] = v
-            state[k, 0] = x
-            state[k, 1] = w
+            vel[k] = y[0]
+            state[k, 0] = y[1]
+            state[k, 1] = y[2]
             for _ in range(n_sub):
-                v, x, w, r = step(v, x, w, r, u[k], dt, bt, ct, ks, cs, d)
-            if not (abs(x) < 1e3 and abs(w) < 1e6):
+                r = step(y, r, u[k], dt, p, work)
+            if not (abs(y[1]) < 1e3 and abs(y[2]) < 1e6):
                 return k
-        final[j, 0] = x
-        final[j, 1] = w
+        final[j, 0] = y[1]
+        final[j, 1] = y[2]
     return -1
 
 
@@ -256,14 +318,14 @@ def simulate_segments(
     segment; a run that blew up gives f = 1e3 everywhere.
     """
     starts, ends, n = prep.starts, prep.ends, prep.log.n
-    head, drive, vel, state = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros((n, 2))
-    final = np.zeros((starts.size, 2))
+    out = SegmentOutputs(np.zeros(n), np.zeros(n), np.zeros(n), np.zeros((n, 2)),
+                         np.zeros((starts.size, 2)))  # fmt: skip
     y0 = np.column_stack([prep.log.drive_vel[starts], states])
     fail = shoot(pack_plant(values), prep.u, starts, ends, np.ascontiguousarray(y0),
-                 prep.log.period, n_sub, head, drive, vel, state, final)  # fmt: skip
+                 prep.log.period, n_sub, out)  # fmt: skip
     if fail >= 0:
-        head[:] = 1e3
-    return head, drive, vel, state, final
+        out.head[:] = 1e3
+    return out.head, out.drive, out.vel, out.state, out.final
 
 
 def prepare(log: Log, cal: Calibration, delay: int, f_mode: float, values: dict[str, float],

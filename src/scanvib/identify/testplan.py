@@ -74,6 +74,34 @@ from scanvib.errors import ParameterError
 from scanvib.identify.logs import MAX_RATE, VALUE_LIMITS
 from scanvib.sim.budget import check_cost, memory_limit, time_limit
 
+__all__ = [
+    "ACC_MAX",
+    "BRAKE_ALLOWANCE",
+    "BYTES_PER_SAMPLE",
+    "CHIRP_SHARE",
+    "COAST",
+    "DEFAULT_BAND",
+    "DEFAULT_RATE",
+    "MAX_PLAN",
+    "MIN_BAND",
+    "MIN_DURATION",
+    "MIN_REST",
+    "SECONDS_PER_SAMPLE",
+    "SPEED_LIMIT",
+    "SPEED_SHARE",
+    "STANDSTILL",
+    "U_LIMIT",
+    "TestPlan",
+    "check_band",
+    "check_plan_cost",
+    "drive_step",
+    "make_plan",
+    "min_duration",
+    "mls",
+    "predict_speed",
+    "shortest_duration",
+]
+
 #: Share of ``speed_max`` that the plan aims at (the rest is margin for a rough model).
 SPEED_SHARE = 0.8
 #: Length of the standstill part, s.
@@ -95,6 +123,8 @@ U_LIMIT = VALUE_LIMITS["u"]
 SPEED_LIMIT = VALUE_LIMITS["drive_vel"]
 #: Lowest chirp frequency, Hz.
 MIN_BAND = 0.01
+#: Default chirp band (f1, f2), Hz.
+DEFAULT_BAND = (1.0, 40.0)
 #: Peak memory of a plan per sample, bytes (arrays, CSV text; about 3x the measured need).
 BYTES_PER_SAMPLE = 400.0
 #: Compute time of a plan per sample, s (about 3x the measured 1.3e-5 s).
@@ -285,7 +315,7 @@ def make_plan(
     speed_max: float,
     duration: float = 30.0,
     rate: float | None = None,
-    band: tuple[float, float] = (1.0, 40.0),
+    band: tuple[float, float] = DEFAULT_BAND,
     acc_max: float = ACC_MAX,
 ) -> TestPlan:
     """Build the test plan described in the module docstring.
@@ -470,21 +500,3 @@ def check_plan_cost(duration: float, rate: float) -> None:
         seconds=n * SECONDS_PER_SAMPLE,
         allowed=f"duration × rate <= {largest:.3g} samples on this machine",
     )
-
-
-def parse_band(text: str) -> tuple[float, float]:
-    """``"f1:f2"`` (Hz) → (f1, f2), checked by :func:`check_band` (without the rate).
-
-    Raises
-    ------
-    ParameterError
-        One line, for text that is not two numbers or a band out of range.
-    """
-    parts = text.split(":")
-    try:
-        if len(parts) != 2:
-            raise ValueError
-        band = float(parts[0]), float(parts[1])
-    except ValueError:
-        raise ParameterError(f"testplan band {text!r} is invalid; allowed: F1:F2 in Hz") from None
-    return check_band(band)

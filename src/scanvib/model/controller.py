@@ -22,16 +22,36 @@ from __future__ import annotations
 
 from numba import njit
 
+__all__ = [
+    "control_rate",
+    "error_signals",
+    "estimator_rates",
+    "feedforward",
+    "velocity_estimate",
+]
+
 
 @njit(cache=True)
 def estimator_rates(q1: float, q2: float, rel_acc: float, T: float) -> tuple[float, float]:
-    """Derivatives (q̇₁, q̇₂) of the relative-velocity estimator (Eq. 11)."""
+    """Derivatives (q̇₁, q̇₂) of the relative-velocity estimator (Eq. 11).
+
+    Examples
+    --------
+    >>> estimator_rates(0.0, 0.0, 2.0, 0.1)
+    (2.0, 0.0)
+    """
     return rel_acc - q1 / T, (q1 - q2) / T  # Eq. (11) realisation
 
 
 @njit(cache=True)
 def velocity_estimate(q1: float, q2: float) -> float:
-    """w = q₁ - q₂, the filtered relative velocity of Eq. (11), in m/s."""
+    """w = q₁ - q₂, the filtered relative velocity of Eq. (11), in m/s.
+
+    Examples
+    --------
+    >>> velocity_estimate(0.25, 0.125)
+    0.125
+    """
     return q1 - q2
 
 
@@ -46,7 +66,15 @@ def error_signals(
     alpha: float,
     T: float,
 ) -> tuple[float, float]:
-    """Error signals (x̃̇_t, x̃̈_t) of Eqs. (9) and (12), in m/s and m/s²."""
+    """Error signals (x̃̇_t, x̃̈_t) of Eqs. (9) and (12), in m/s and m/s².
+
+    Examples
+    --------
+    With the estimator at rest the errors are the tracking errors of the drive:
+
+    >>> error_signals(0.04, 0.5, 0.0, 0.0, 0.05, 0.25, 60.0, 0.1)
+    (-0.010000000000000002, 0.25)
+    """
     err_acc = drive_acc - alpha * (q1 - q2) - a_td  # Eq. (12)
     err_vel = drive_vel - alpha * T * q2 - v_td  # integral of Eq. (12)
     return err_vel, err_acc
@@ -54,7 +82,13 @@ def error_signals(
 
 @njit(cache=True)
 def control_rate(u: float, err_vel: float, err_acc: float, beta: float, bt_mt: float) -> float:
-    """u̇ of the dynamic output feedback (Eq. 17), in input units per s."""
+    """u̇ of the dynamic output feedback (Eq. 17), in input units per s.
+
+    Examples
+    --------
+    >>> control_rate(0.0, 0.0, 0.11, 160.0, 0.55)  # -2β x̃̈_t/(b_t/m_t)
+    -64.0
+    """
     return -beta * u - (beta * beta * err_vel + 2.0 * beta * err_acc) / bt_mt  # Eq. (17)
 
 
@@ -64,5 +98,10 @@ def feedforward(v_td: float, a_td: float, bt_mt: float, ct_mt: float) -> float:
 
     Beyond the paper (docs/model.md, "Speed feed-forward"): it is the input that
     makes Eq. (1) follow v_td exactly, so it removes the steady-state error.
+
+    Examples
+    --------
+    >>> round(feedforward(0.05, 0.0, 0.55, 0.55), 15)  # steady: u = (c_t/b_t) V_d
+    0.05
     """
     return (a_td + ct_mt * v_td) / bt_mt

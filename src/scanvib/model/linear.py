@@ -27,6 +27,39 @@ constant: in the linearised (deviation) model the loop is the plant alone, and
 its poles are the roots of s² + (c_s/m_s)s + k_s/m_s and −c_t/m_t.
 
 Units: velocities m/s, accelerations m/s², positions m, u in input units.
+
+python-control
+--------------
+:func:`scanvib.analysis.interop.to_statespace` turns any of these models into a
+``control.StateSpace`` with the same named states, inputs and outputs, and the
+margins of :func:`scanvib.analysis.margins.stability_margins` are found with
+``control.stability_margins``. The matrices, the poles and the frequency
+responses stay plain NumPy here, for three measured reasons (2-core machine,
+python-control 0.10.2 without Slycot):
+
+* importing ``control`` takes 3.5-4 s here, as it loads SciPy's signal
+  package and ``matplotlib.pyplot`` (0.1 s once those are loaded); this room
+  is imported by every sampled run's preflight (the sample-rate rule needs
+  the poles), where the core must stay free of figures;
+* ``StateSpace.poles()`` is ``numpy.linalg.eigvals(A)``, the same call as
+  :meth:`StateSpaceModel.poles` (the values are bit-identical), but building
+  the ``StateSpace`` costs 0.13 ms against 0.32 ms for the whole closed loop,
+  and a stability map builds one loop per grid point (5 649 in ``scanvib
+  analyze``);
+* ``StateSpace.frequency_response`` solves one linear system per frequency
+  in a Python loop: 0.24-0.30 s for the 4001 frequencies of the margin
+  search, against 0.023 s for :func:`transfer`, which solves them in one
+  batched call (the values agree to the last bit on the paper's loop).
+
+Examples
+--------
+>>> from scanvib.config.params import Config
+>>> from scanvib.model.linear import closed_loop_model
+>>> loop = closed_loop_model(Config())
+>>> loop.states
+('drive_vel', 'rel_pos', 'rel_vel', 'estimator_q1', 'estimator_q2', 'controller_u')
+>>> bool(loop.poles().real.max() < 0)  # the paper's design is stable
+True
 """
 
 from __future__ import annotations
@@ -37,6 +70,25 @@ import numpy as np
 
 from scanvib.config.params import Config
 from scanvib.errors import ParameterError
+
+__all__ = [
+    "CLOSED_INPUTS",
+    "CLOSED_OUTPUTS",
+    "CONTROLLER_INPUTS",
+    "CONTROLLER_OUTPUTS",
+    "CONTROLLER_STATES",
+    "MEASURED",
+    "PLANT_INPUTS",
+    "PLANT_OUTPUTS",
+    "PLANT_STATES",
+    "StateSpaceModel",
+    "closed_loop_model",
+    "controller_model",
+    "loop_gain_model",
+    "model",
+    "plant_model",
+    "transfer",
+]
 
 #: Closed-loop inputs: the reference signals and the disturbance on the detection unit.
 CLOSED_INPUTS = ("ref_vel", "ref_acc", "disturbance")
@@ -71,6 +123,19 @@ class StateSpaceModel:
         The realization, shapes (n, n), (n, m), (p, n), (p, m).
     states, inputs, outputs : tuple of str
         Names of the n states, m inputs and p outputs.
+
+    Examples
+    --------
+    A first-order lag ẋ = −2x + v, y = 3x, with H(s) = 3/(s + 2):
+
+    >>> import numpy as np
+    >>> from scanvib.model.linear import StateSpaceModel
+    >>> lag = StateSpaceModel(np.array([[-2.0]]), np.array([[1.0]]), np.array([[3.0]]),
+    ...                       np.zeros((1, 1)), ("x",), ("v",), ("y",))
+    >>> lag.poles()
+    array([-2.+0.j])
+    >>> lag.frequency_response(np.array([0.0, 2.0]), "y", "v")
+    array([1.5 +0.j  , 0.75-0.75j])
     """
 
     A: np.ndarray
@@ -125,7 +190,36 @@ def _index(names: tuple[str, ...], name: str, what: str) -> int:
 def transfer(
     A: np.ndarray, b: np.ndarray, c: np.ndarray, d: float, omega: np.ndarray
 ) -> np.ndarray:
-    """c (jωI − A)⁻¹ b + d for a single-input single-output channel, per ω (rad/s)."""
+    """c (jωI − A)⁻¹ b + d for a single-input single-output channel, per ω (rad/s).
+
+    All frequencies are solved in one batched :func:`numpy.linalg.solve` (see the
+    module docstring for why this is not python-control's frequency response).
+
+    Parameters
+    ----------
+    A : numpy.ndarray
+        State matrix, (n, n), in 1/s.
+    b : numpy.ndarray
+        Input column, (n, 1).
+    c : numpy.ndarray
+        Output row, (1, n).
+    d : float
+        Feedthrough.
+    omega : array_like
+        Angular frequencies, in rad/s.
+
+    Returns
+    -------
+    numpy.ndarray
+        The complex response, one value per ω.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from scanvib.model.linear import transfer
+    >>> transfer(np.array([[-2.0]]), np.array([[1.0]]), np.array([[3.0]]), 0.0, [0.0, 2.0])
+    array([1.5 +0.j  , 0.75-0.75j])
+    """
     omega = np.atleast_1d(np.asarray(omega, dtype=float))
     n = A.shape[0]
     out = np.full(omega.shape, complex(d))
@@ -141,6 +235,15 @@ def plant_model(config: Config) -> StateSpaceModel:
 
     States [ẋ_t, x̃_s, x̃̇_s]; inputs [u, δ] (δ: disturbance acceleration on the
     detection unit, m/s²); outputs [ẋ_t, ẍ_t, x̃_s, x̃̇_s, x̃̈_s].
+
+    Examples
+    --------
+    The poles are −c_t/m_t and the roots of s² + (c_s/m_s)s + k_s/m_s:
+
+    >>> from scanvib.config.params import Config
+    >>> from scanvib.model.linear import plant_model
+    >>> plant_model(Config()).poles().round(4)
+    array([-0.94-50.1709j, -0.94+50.1709j, -0.55 +0.j    ])
     """
     p = config.plant
     bt, ct, ks, cs = p.bt_mt, p.ct_mt, p.ks_ms, p.cs_ms
@@ -171,6 +274,15 @@ def controller_model(config: Config) -> StateSpaceModel:
     x̃̇_t, x̃̈_t]. With ``feedforward`` the output u also carries
     (m_t/b_t)(v̇_td + (c_t/m_t) v_td). For a passive configuration the
     controller has no states and u (a deviation from the held input) is 0.
+
+    Examples
+    --------
+    The poles are −β (Eq. 17) and −1/T twice (Eq. 11):
+
+    >>> from scanvib.config.params import Config
+    >>> from scanvib.model.linear import controller_model
+    >>> controller_model(Config()).poles().round(6)  # β = 160 1/s, T = 0.1 s
+    array([-160.+0.j,  -10.+0.j,  -10.+0.j])
     """
     c, p = config.controller, config.plant
     bt, ct = p.bt_mt, p.ct_mt
@@ -224,6 +336,16 @@ def closed_loop_model(config: Config) -> StateSpaceModel:
         y_m = C_m x_p + D_m,u u + D_m,δ δ
         ẋ_p = A_p x_p + B_p,u u + B_p,δ δ
         ẋ_k = A_k x_k + B_k,m y_m + B_k,r r
+
+    Examples
+    --------
+    >>> from scanvib.config.params import Config
+    >>> from scanvib.model.linear import closed_loop_model
+    >>> loop = closed_loop_model(Config())
+    >>> loop.inputs
+    ('ref_vel', 'ref_acc', 'disturbance')
+    >>> round(float(loop.poles().real.max()), 4)  # the dominant pole, 1/s
+    -7.0611
     """
     plant, ctrl = plant_model(config), controller_model(config)
     n_p, n_k = plant.A.shape[0], ctrl.A.shape[0]
@@ -294,6 +416,14 @@ def loop_gain_model(config: Config) -> StateSpaceModel:
     ------
     ParameterError
         For a passive configuration (there is no loop to break).
+
+    Examples
+    --------
+    >>> from scanvib.config.params import Config
+    >>> from scanvib.model.linear import loop_gain_model
+    >>> broken = loop_gain_model(Config())
+    >>> broken.inputs, broken.outputs, broken.A.shape
+    (('u_injected',), ('loop_return',), (6, 6))
     """
     if config.controller.kind == "passive":
         raise ParameterError(
@@ -318,7 +448,20 @@ def loop_gain_model(config: Config) -> StateSpaceModel:
 
 
 def model(config: Config, which: str = "closed") -> StateSpaceModel:
-    """One of the realizations by name: ``'closed'``, ``'plant'`` or ``'controller'``."""
+    """One of the realizations by name: ``'closed'``, ``'plant'`` or ``'controller'``.
+
+    Raises
+    ------
+    ParameterError
+        For another ``which``, naming the allowed ones.
+
+    Examples
+    --------
+    >>> from scanvib.config.params import Config
+    >>> from scanvib.model.linear import model
+    >>> model(Config(), "plant").outputs
+    ('drive_vel', 'drive_acc', 'rel_pos', 'rel_vel', 'rel_acc')
+    """
     builders = {"closed": closed_loop_model, "plant": plant_model, "controller": controller_model}
     if which not in builders:
         raise ParameterError(f"which = {which!r} is invalid; allowed: {', '.join(builders)}")

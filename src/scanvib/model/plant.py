@@ -11,6 +11,18 @@ from __future__ import annotations
 
 from numba import njit
 
+__all__ = [
+    "COULOMB",
+    "DEADZONE",
+    "FRICTION_CODES",
+    "VISCOUS_COULOMB",
+    "deadzone",
+    "drive_acceleration",
+    "friction_law",
+    "relative_acceleration",
+    "spring_acceleration",
+]
+
 
 @njit(cache=True)
 def deadzone(g: float, d: float) -> float:
@@ -27,6 +39,11 @@ def deadzone(g: float, d: float) -> float:
     -------
     float
         f = g - d for g > d, 0 for |g| ≤ d, g + d for g < -d. Continuous in g.
+
+    Examples
+    --------
+    >>> deadzone(2.0, 0.5), deadzone(0.3, 0.5), deadzone(-2.0, 0.5)
+    (1.5, 0.0, -1.5)
     """
     if g > d:
         return g - d
@@ -40,6 +57,11 @@ def drive_acceleration(vel: float, u: float, bt_mt: float, ct_mt: float) -> floa
     """Drive-unit acceleration ẍ_t (Eq. 1), in m/s².
 
     ẍ_t = -(c_t/m_t) ẋ_t + (b_t/m_t) u
+
+    Examples
+    --------
+    >>> drive_acceleration(0.05, 0.05, 0.55, 0.55)  # at the matched input: no acceleration
+    0.0
     """
     return -ct_mt * vel + bt_mt * u  # Eq. (1)
 
@@ -51,7 +73,13 @@ FRICTION_CODES = {"deadzone": DEADZONE, "coulomb": COULOMB, "viscous_coulomb": V
 
 @njit(cache=True)
 def spring_acceleration(rel_pos: float, rel_vel: float, ks_ms: float, cs_ms: float) -> float:
-    """g = -(c_s/m_s) x̃̇_s - (k_s/m_s) x̃_s, the strip's pull on the head (Eq. 3), m/s²."""
+    """g = -(c_s/m_s) x̃̇_s - (k_s/m_s) x̃_s, the strip's pull on the head (Eq. 3), m/s².
+
+    Examples
+    --------
+    >>> round(spring_acceleration(-1e-3, 0.0, 2518.0, 1.88), 12)  # pulled back to the drive
+    2.518
+    """
     return -cs_ms * rel_vel - ks_ms * rel_pos
 
 
@@ -81,6 +109,13 @@ def friction_law(
     the applied force up to the break-away level, f = deadzone(applied,
     f_static); outside it, f = applied - f_kinetic·sign(ẋ_s) - f_viscous·ẋ_s.
     The paper's dead zone is the same stick rule applied at every speed.
+
+    Examples
+    --------
+    Sliding forward at 0.01 m/s under Coulomb friction of 0.7 m/s²:
+
+    >>> friction_law(2.0, 0.01, COULOMB, 0.9, 0.9, 0.7, 0.0, 1e-4)
+    1.3
     """
     if law == DEADZONE:
         return deadzone(applied, d)  # Eq. (3)
@@ -95,5 +130,11 @@ def friction_law(
 
 @njit(cache=True)
 def relative_acceleration(f: float, drive_acc: float) -> float:
-    """Relative acceleration x̃̈_s = f - ẍ_t (Eq. 2), in m/s²."""
+    """Relative acceleration x̃̈_s = f - ẍ_t (Eq. 2), in m/s².
+
+    Examples
+    --------
+    >>> relative_acceleration(1.5, 0.5)
+    1.0
+    """
     return f - drive_acc  # Eq. (2)

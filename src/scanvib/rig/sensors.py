@@ -21,7 +21,7 @@ Whether a stuck-reading check can work on these sensors is decided in
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -32,8 +32,27 @@ from scanvib.config.sensor_limits import (
     sensor_rates,
 )
 
+__all__ = [
+    "ACCEL_DTYPE",
+    "DRIVE",
+    "HEAD",
+    "SensorModel",
+    "build",
+    "calibrate",
+    "clip_levels",
+    "ideal",
+    "quantize",
+    "read_accelerometer",
+]
+
 #: Index of each accelerometer in the arrays below.
 DRIVE, HEAD = 0, 1
+#: One accelerometer's constants: bias (m/s²), scale error (1), LSB (m/s²), full
+#: range (m/s²) and sample period (s; 0: it samples with the controller).
+ACCEL_DTYPE = np.dtype(
+    [("bias", "f8"), ("scale", "f8"), ("lsb", "f8"), ("full_range", "f8"), ("period", "f8")],
+    align=True,
+)
 
 
 @njit(cache=True)
@@ -54,27 +73,33 @@ def read_accelerometer(
     return quantize(value, lsb)
 
 
-@dataclass(frozen=True)
-class SensorModel:
-    """Everything the compiled kernel needs to read the sensors.
+class SensorModel(NamedTuple):
+    """Everything the compiled kernel needs to read the sensors (it takes this record as it is).
 
     Attributes
     ----------
     enabled : bool
         False: ideal measurements (every other field is ignored).
-    acc : numpy.ndarray
-        Shape (2, 5): per accelerometer [bias, scale, lsb, range, period]
-        (period 0: sample with the controller).
+    accel : numpy.ndarray
+        Shape (2,), :data:`ACCEL_DTYPE`: the constants of the drive and the
+        head accelerometer (indices :data:`DRIVE`, :data:`HEAD`).
     noise : numpy.ndarray
         Shape (2, n): the noise sample of each accelerometer sample, m/s².
     encoder_resolution : float
         Velocity quantization, m/s.
     offsets : numpy.ndarray
         Shape (2,): offsets the controller subtracts (from calibration), m/s².
+
+    Examples
+    --------
+    >>> from scanvib.config.params import MEMS_SENSORS
+    >>> model = build(MEMS_SENSORS, controller_rate=1000.0, duration=0.1)
+    >>> float(model.accel[HEAD]["period"]), model.noise.shape
+    (0.001, (2, 102))
     """
 
     enabled: bool
-    acc: np.ndarray
+    accel: np.ndarray
     noise: np.ndarray
     encoder_resolution: float
     offsets: np.ndarray
@@ -101,39 +126,41 @@ def build(params: SensorParams, controller_rate: float, duration: float) -> Sens
         sigma = noise_std(density, rate)
         cal_noise.append(rng.standard_normal(n_cal[i]) * sigma)
         noise[i, : n_run[i]] = rng.standard_normal(n_run[i]) * sigma
-    acc = np.array(
-        [
-            [
-                params.drive_acc_bias,
-                params.drive_acc_scale,
-                params.drive_acc_lsb,
-                params.drive_acc_range,
-                1.0 / rates[0] if params.drive_acc_rate else 0.0,
-            ],
-            [
-                params.head_acc_bias,
-                params.head_acc_scale,
-                params.head_acc_lsb,
-                params.head_acc_range,
-                1.0 / rates[1] if params.head_acc_rate else 0.0,
-            ],
-        ]
+    accel = np.zeros(2, ACCEL_DTYPE)
+    accel[DRIVE] = (
+        params.drive_acc_bias,
+        params.drive_acc_scale,
+        params.drive_acc_lsb,
+        params.drive_acc_range,
+        1.0 / rates[0] if params.drive_acc_rate else 0.0,
     )
-    offsets = calibrate(acc, cal_noise) if params.calibrate_bias else np.zeros(2)
+    accel[HEAD] = (
+        params.head_acc_bias,
+        params.head_acc_scale,
+        params.head_acc_lsb,
+        params.head_acc_range,
+        1.0 / rates[1] if params.head_acc_rate else 0.0,
+    )
+    offsets = calibrate(accel, cal_noise) if params.calibrate_bias else np.zeros(2)
     return SensorModel(
-        enabled=params.enabled,
-        acc=acc,
+        enabled=bool(params.enabled),
+        accel=accel,
         noise=noise,
-        encoder_resolution=params.encoder_resolution,
+        encoder_resolution=float(params.encoder_resolution),
         offsets=offsets,
     )
 
 
-def calibrate(acc: np.ndarray, cal_noise: list[np.ndarray]) -> np.ndarray:
-    """Offsets estimated at standstill: the mean reading with zero true acceleration."""
+def calibrate(accel: np.ndarray, cal_noise: list[np.ndarray]) -> np.ndarray:
+    """Offsets estimated at standstill: the mean reading with zero true acceleration.
+
+    ``accel`` holds the accelerometers' constants (:data:`ACCEL_DTYPE`),
+    ``cal_noise`` each one's noise samples during the calibration, m/s².
+    """
     offsets = np.zeros(2)
     for i in (DRIVE, HEAD):
-        bias, scale, lsb, full_range, _ = acc[i]
+        a = accel[i]
+        bias, scale, lsb, full_range = a["bias"], a["scale"], a["lsb"], a["full_range"]
         readings = [read_accelerometer(0.0, n, bias, scale, lsb, full_range) for n in cal_noise[i]]
         offsets[i] = float(np.mean(readings)) if readings else 0.0
     return offsets
@@ -141,7 +168,7 @@ def calibrate(acc: np.ndarray, cal_noise: list[np.ndarray]) -> np.ndarray:
 
 def ideal() -> SensorModel:
     """Perfect measurements."""
-    return SensorModel(False, np.zeros((2, 5)), np.zeros((2, 1)), 0.0, np.zeros(2))
+    return SensorModel(False, np.zeros(2, ACCEL_DTYPE), np.zeros((2, 1)), 0.0, np.zeros(2))
 
 
 def clip_levels(params: SensorParams) -> np.ndarray:

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -27,6 +27,20 @@ from scipy.ndimage import gaussian_filter1d
 
 from scanvib.config.params import SurfaceParams
 from scanvib.errors import ConfigError, ParameterError
+from scanvib.io.tables import read_table
+
+__all__ = [
+    "MARGIN",
+    "MAX_POINTS",
+    "PROFILE_MAX_BYTES",
+    "PROFILE_MESSAGES",
+    "SurfaceTable",
+    "disturbance_table",
+    "grid_spacing",
+    "height_profile",
+    "load_profile_csv",
+    "lookup",
+]
 
 #: Margin on each side of the plate, as a fraction of ``length``.
 MARGIN = 0.05
@@ -40,9 +54,10 @@ PER_WAVELENGTH, PER_CORRELATION, PER_SEAM = 64, 16, 32
 TRUNCATE = 5.0
 
 
-@dataclass(frozen=True)
-class SurfaceTable:
+class SurfaceTable(NamedTuple):
     """The disturbance a_d tabulated on a uniform grid, for :func:`lookup`.
+
+    The compiled simulation kernel takes this record as it is.
 
     Attributes
     ----------
@@ -54,6 +69,13 @@ class SurfaceTable:
         a_d = -(N/m_s)·dh/dx at x0 + i·dx, m/s² (read-only, at least 2 points).
     height : numpy.ndarray
         h at the same points, m (read-only), for plotting.
+
+    Examples
+    --------
+    >>> from scanvib.config.params import SurfaceParams
+    >>> table = disturbance_table(SurfaceParams(profile="sine", length=0.1))
+    >>> bool(lookup(0.05, table.x0, table.dx, table.accel) == np.interp(0.05, table.x, table.accel))
+    True
     """
 
     x0: float
@@ -265,11 +287,29 @@ def _bumps_profile(x: np.ndarray, params: SurfaceParams) -> np.ndarray:
     return done + np.where(inside, bump + ramp, 0.0)
 
 
+#: Largest profile file read, bytes (checked before reading).
+PROFILE_MAX_BYTES = 256_000_000
+#: The wording of the profile's refusals (:data:`scanvib.io.tables.MESSAGES`).
+PROFILE_MESSAGES = {
+    "missing": "{where} does not exist",
+    "unreadable": "{where} cannot be read: {error}",
+    "not_utf8": "{where} cannot be read: {error}",
+    "empty": "{where} is empty; expected a header with columns x,h",
+    "no_column": "{where} has no column {missing} in its header {line!r}; expected columns x,h",
+    "blank": "{where}, line {line}: {column} is missing",
+    "not_number": "{where}, line {line}: {column} = {short!r} is not a number",
+    "not_finite": "{where}, line {line}: {column} = {short!r} is not finite",
+    "few_rows": "{where} has {rows} data rows; at least {min_rows} are needed",
+}
+
+
 def load_profile_csv(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarray]:
     """Read a height profile from a CSV file with a header naming ``x`` and ``h``.
 
-    Other columns are ignored; blank lines are skipped. Both columns are in
-    metres; x must be strictly increasing.
+    Other columns are ignored; blank lines are skipped; header names are
+    compared in lower case, and a UTF-8 byte-order mark is dropped
+    (:func:`scanvib.io.tables.read_table`). Both columns are in metres; x must
+    be strictly increasing.
 
     Parameters
     ----------
@@ -284,58 +324,43 @@ def load_profile_csv(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarr
     Raises
     ------
     ConfigError
-        With a one-line message naming the file, if it is missing or unreadable,
+        With a one-line message naming the file, if it is missing, unreadable,
+        not a regular file, binary or larger than :data:`PROFILE_MAX_BYTES`,
         lacks an ``x`` or ``h`` column, has a non-numeric, NaN or infinite value,
         an x that is not strictly increasing (unsorted or duplicate), or fewer
         than 4 rows.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from scanvib.rig.surface import load_profile_csv
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     path = Path(folder) / "plate.csv"
+    ...     _ = path.write_text("X,H\\n0,0\\n0.1,1e-6\\n\\n0.2,0\\n0.3,-1e-6\\n")
+    ...     x, h = load_profile_csv(path)
+    >>> x.tolist(), h.tolist()
+    ([0.0, 0.1, 0.2, 0.3], [0.0, 1e-06, 0.0, -1e-06])
     """
     where = f"surface file '{os.fspath(path)}'"
-    try:
-        with open(path, encoding="utf-8") as handle:
-            lines = handle.read().splitlines()
-    except FileNotFoundError:
-        raise ConfigError(f"{where} does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise ConfigError(f"{where} cannot be read: {reason}") from None
-    rows = [(k + 1, line) for k, line in enumerate(lines) if line.strip()]
-    if not rows:
-        raise ConfigError(f"{where} is empty; expected a header with columns x,h")
-    header = [name.strip().lower() for name in rows[0][1].split(",")]
-    missing = [name for name in ("x", "h") if name not in header]
-    if missing:
-        raise ConfigError(
-            f"{where} has no column {' or '.join(missing)!s} in its header "
-            f"{rows[0][1].strip()[:60]!r}; expected columns x,h"
-        )
-    ix, ih = header.index("x"), header.index("h")
-    values = np.empty((len(rows) - 1, 2))
-    for r, (lineno, line) in enumerate(rows[1:]):
-        cells = line.split(",")
-        for c, col in enumerate((ix, ih)):
-            text = cells[col].strip() if col < len(cells) else ""
-            if not text:
-                raise ConfigError(f"{where}, line {lineno}: {header[col]} is missing")
-            try:
-                values[r, c] = float(text)
-            except ValueError:
-                raise ConfigError(
-                    f"{where}, line {lineno}: {header[col]} = {text[:40]!r} is not a number"
-                ) from None
-            if not math.isfinite(values[r, c]):
-                raise ConfigError(
-                    f"{where}, line {lineno}: {header[col]} = {text[:40]!r} is not finite"
-                )
-    if values.shape[0] < 4:
-        raise ConfigError(f"{where} has {values.shape[0]} data rows; at least 4 are needed")
-    x, h = values[:, 0].copy(), values[:, 1].copy()
+
+    def check_size(size: int) -> None:
+        if size > PROFILE_MAX_BYTES:
+            raise ConfigError(
+                f"{where} is too large to read ({size / 1e6:.1f} MB); "
+                f"allowed: at most {PROFILE_MAX_BYTES / 1e6:g} MB"
+            )
+
+    table = read_table(path, ("x", "h"), where=where, min_rows=4, comment=None, lower=True,
+                       ragged=True, check_size=check_size, messages=PROFILE_MESSAGES)  # fmt: skip
+    x, h = table["x"].copy(), table["h"].copy()
     bad = np.flatnonzero(np.diff(x) <= 0.0)
     if bad.size:
         k = int(bad[0])
         problem = "duplicates" if x[k + 1] == x[k] else "is below"
         raise ConfigError(
-            f"{where}, line {rows[k + 2][0]}: x = {x[k + 1]!r} {problem} the previous "
-            f"x = {x[k]!r}; x must be strictly increasing"
+            f"{where}, line {table.lines[k + 1]}: x = {float(x[k + 1])!r} {problem} the previous "
+            f"x = {float(x[k])!r}; x must be strictly increasing"
         )
     return x, h
 

@@ -6,8 +6,9 @@ or a :class:`RunTable` (a base configuration plus columns of varied
 to run, including ``simulation.dt``, ``duration``, ``save_every`` and
 ``window_start``.
 
-Each run is integrated by the same :func:`scanvib.sim.simulate.rk4_step` as
-:func:`~scanvib.sim.simulate.simulate`, and its output rows go one at a time
+Each run is integrated by the same step (:func:`scanvib.sim.runge_kutta.rk_step`
+with :data:`~scanvib.sim.runge_kutta.RK4`) as :func:`~scanvib.sim.simulate.simulate`,
+and its output rows (:func:`scanvib.model.loop.is_saved`) go one at a time
 through the same metric accumulator as
 :func:`~scanvib.sim.metrics.compute_metrics`, so batch metrics equal single-run
 metrics bit for bit. Trajectories are kept only when asked for; otherwise a
@@ -33,7 +34,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numba
 import numpy as np
@@ -51,7 +52,17 @@ from scanvib.errors import (
     RunRefusedError,
     SimulationError,
 )
-from scanvib.model.loop import N_OUT, N_PARAMS, N_STATES, initial_state, output_row, pack
+from scanvib.model.loop import (
+    N_OUT,
+    N_STATES,
+    initial_state,
+    is_saved,
+    n_saved,
+    output_row,
+    pack_table,
+    rhs,
+)
+from scanvib.sim.borrowing import borrow
 from scanvib.sim.budget import check_run
 from scanvib.sim.metrics import (
     METRIC_NAMES,
@@ -63,33 +74,83 @@ from scanvib.sim.metrics import (
     metrics_start,
 )
 from scanvib.sim.preflight import screen_run
-from scanvib.sim.simulate import borrow, is_saved, n_saved, rk4_step, simulate, uses_rk4_kernel
+from scanvib.sim.runge_kutta import RK4, rk_step
+from scanvib.sim.simulate import run_table, simulate, uses_rk4_kernel
 
-__all__ = ["BatchResult", "RunTable", "run_arrays", "simulate_many"]
+__all__ = ["BatchOutputs", "BatchResult", "BatchRuns", "RunTable", "run_arrays", "simulate_many"]
+
+
+class BatchRuns(NamedTuple):
+    """The per-run inputs of the batch kernels (:func:`run_arrays`).
+
+    Attributes
+    ----------
+    params : numpy.ndarray
+        Shape (N,), :data:`scanvib.model.loop.LOOP_DTYPE`: each run's loop parameters.
+    runs : numpy.ndarray
+        Shape (N,), :data:`scanvib.sim.simulate.RUN_DTYPE`: each run's stepping.
+    y0 : numpy.ndarray
+        Shape (N, N_STATES): each run's initial state.
+    """
+
+    params: np.ndarray
+    runs: np.ndarray
+    y0: np.ndarray
+
+
+class BatchOutputs(NamedTuple):
+    """What the batch kernels write, per run.
+
+    Attributes
+    ----------
+    metrics : numpy.ndarray
+        Shape (N, N_METRICS), columns :data:`scanvib.sim.metrics.METRIC_NAMES`.
+    fail : numpy.ndarray
+        Shape (N,) int64: -1, or the step at which the run left the bound (0: not started).
+    rows : numpy.ndarray
+        Shape (N,) int64: output rows the run produced.
+    reason : numpy.ndarray
+        Shape (N,) int64: a code of :data:`scanvib.errors.REASON_NAMES`, or -1
+        (not screened: the caller runs it through ``simulate``).
+    traj : numpy.ndarray
+        The trajectories of all runs, one after the other (rows ``offsets[r]``
+        to ``offsets[r+1]``), shape (total, N_OUT); kept only with ``keep``.
+    offsets : numpy.ndarray
+        Shape (N+1,) int64: where each run's rows start in ``traj``.
+    keep : bool
+        Write the trajectories.
+    """
+
+    metrics: np.ndarray
+    fail: np.ndarray
+    rows: np.ndarray
+    reason: np.ndarray
+    traj: np.ndarray
+    offsets: np.ndarray
+    keep: bool
+
+
+class _Scratch(NamedTuple):
+    """One run's scratch: RK4 work rows plus an output row, the metric accumulator, the
+    scan window's (t, x̃_s) buffers."""
+
+    work: np.ndarray
+    acc: np.ndarray
+    buf_t: np.ndarray
+    buf_x: np.ndarray
 
 
 @njit(cache=True)
 def _run_core(
-    y_: np.ndarray,
-    p_: np.ndarray,
-    dt: float,
-    n_steps: int,
-    save_every: int,
-    bound: float,
-    window_start: float,
-    speed: float,
-    work_: np.ndarray,
-    acc_: np.ndarray,
-    buf_t_: np.ndarray,
-    buf_x_: np.ndarray,
-    traj_: np.ndarray,
-    keep: bool,
+    y_: np.ndarray, p: Any, run: Any, scratch: _Scratch, traj_: np.ndarray, keep: bool,
     out_: np.ndarray,
-) -> tuple[int, int]:
+) -> tuple[int, int]:  # fmt: skip
     """Integrate one run, streaming its rows into the metrics; (fail, rows)."""
-    y, p, work, acc = borrow(y_), borrow(p_), borrow(work_), borrow(acc_)
-    buf_t, buf_x, traj, out = borrow(buf_t_), borrow(buf_x_), borrow(traj_), borrow(out_)
-    k1, k2, k3, k4, tmp, row = work[0], work[1], work[2], work[3], work[4], work[5]
+    y, work, acc, out = borrow(y_), borrow(scratch.work), borrow(scratch.acc), borrow(out_)
+    buf_t, buf_x, traj = borrow(scratch.buf_t), borrow(scratch.buf_x), borrow(traj_)
+    n_steps, save_every, dt, bound = run.n_steps, run.save_every, run.dt, run.bound
+    window_start, speed = run.window_start, p.speed
+    rk, row = work[: RK4.b.size + 1], work[RK4.b.size + 1]
     metrics_start(acc)
     if keep:
         row = traj[0]
@@ -97,10 +158,10 @@ def _run_core(
     metrics_add(acc, row, window_start, speed, buf_t, buf_x)
     j = 1
     for i in range(n_steps):
-        if not rk4_step(y, p, dt, k1, k2, k3, k4, tmp, bound):
+        if not rk_step(rhs, y, p, dt, RK4, rk, bound, N_STATES):
             out[:] = math.nan
             return i + 1, j
-        if is_saved(i, n_steps, save_every):
+        if is_saved(i + 1, n_steps, save_every):
             if keep:
                 row = traj[j]
             output_row((i + 1) * dt, y, p, row)
@@ -112,59 +173,57 @@ def _run_core(
 
 @njit(cache=True)
 def _run_one(
-    p: np.ndarray,
-    y0: np.ndarray,
-    dt: float,
-    n_steps: int,
-    save_every: int,
-    bound: float,
-    window_start: float,
-    speed: float,
-    traj: np.ndarray,
-    keep: bool,
-    out: np.ndarray,
+    p: Any, y0: np.ndarray, run: Any, traj: np.ndarray, keep: bool, out: np.ndarray
 ) -> tuple[int, int, int]:
     """One run with its own scratch (the owners of the borrowed views); (fail, rows, reason).
 
-    ``reason`` is :data:`~scanvib.sim.simulate.OK`, ``DIVERGED``, a pre-run failure
+    ``reason`` is :data:`~scanvib.errors.OK`, ``DIVERGED``, a pre-run failure
     of :func:`~scanvib.sim.preflight.screen_run` (then nothing is integrated, fail = 0),
     or -1: the screen could not decide, the caller runs it through ``simulate``.
     """
-    verdict = screen_run(p, dt)
+    verdict = screen_run(p, run.dt)
     if verdict != OK:
         out[:] = math.nan
         return 0, 0, verdict
-    n = n_saved(n_steps, save_every)
+    n = n_saved(run.n_steps, run.save_every)
     y = y0.copy()
-    work = np.empty((6, max(N_STATES, N_OUT)))
-    acc = np.empty(N_ACC)
-    buf_t = np.empty(n)
-    buf_x = np.empty(n)
-    fail, rows = _run_core(
-        y, p, dt, n_steps, save_every, bound, window_start, speed, work, acc, buf_t, buf_x,
-        traj, keep, out,
+    scratch = _Scratch(
+        np.empty((RK4.b.size + 2, max(N_STATES, N_OUT))), np.empty(N_ACC), np.empty(n),
+        np.empty(n),
     )  # fmt: skip
+    fail, rows = _run_core(y, p, run, scratch, traj, keep, out)
     return fail, rows, OK if fail < 0 else DIVERGED
 
 
+@njit(cache=True)
+def _run_at(runs: BatchRuns, out: BatchOutputs, r: int) -> None:
+    """Run ``r`` of the batch, from its records into its outputs.
+
+    The batch kernels touch the records only here, in a function of its own:
+    numba's ``prange`` loses writes to arrays reached through a NamedTuple in
+    its body (numba issues #7135, #10338), not through a call.
+    """
+    traj = out.traj[out.offsets[r] : out.offsets[r + 1]]
+    fail, rows, reason = _run_one(
+        runs.params[r], runs.y0[r], runs.runs[r], traj, out.keep, out.metrics[r]
+    )
+    out.fail[r] = fail
+    out.rows[r] = rows
+    out.reason[r] = reason
+
+
 @njit(parallel=True, cache=True)
-def _batch_parallel(P, Y0, DT, NS, SE, BD, WS, SP, keep, OFF, TRAJ, M, FAIL, ROWS, WHY):
+def _batch_parallel(runs: BatchRuns, out: BatchOutputs) -> None:
     """All runs, spread over numba's threads with ``prange``."""
-    for r in prange(P.shape[0]):
-        traj = TRAJ[OFF[r] : OFF[r + 1]]
-        FAIL[r], ROWS[r], WHY[r] = _run_one(
-            P[r], Y0[r], DT[r], NS[r], SE[r], BD[r], WS[r], SP[r], traj, keep, M[r]
-        )
+    for r in prange(runs.params.shape[0]):
+        _run_at(runs, out, r)
 
 
 @njit(cache=True)
-def _batch_serial(P, Y0, DT, NS, SE, BD, WS, SP, keep, OFF, TRAJ, M, FAIL, ROWS, WHY):
+def _batch_serial(runs: BatchRuns, out: BatchOutputs) -> None:
     """All runs on the calling thread (for Dask workers, which bring their own)."""
-    for r in range(P.shape[0]):
-        traj = TRAJ[OFF[r] : OFF[r + 1]]
-        FAIL[r], ROWS[r], WHY[r] = _run_one(
-            P[r], Y0[r], DT[r], NS[r], SE[r], BD[r], WS[r], SP[r], traj, keep, M[r]
-        )
+    for r in range(runs.params.shape[0]):
+        _run_at(runs, out, r)
 
 
 #: The one-line ``failure`` text of each reason a batch kernel can give by itself.
@@ -176,39 +235,25 @@ KERNEL_TEXT = {
 }
 
 
-def run_arrays(configs: Sequence[Config]) -> dict[str, np.ndarray]:
+def run_arrays(configs: Sequence[Config]) -> BatchRuns:
     """The per-run inputs of the batch kernels, from configurations.
 
     Returns
     -------
-    dict
-        ``P`` (N, N_PARAMS) packed parameters, ``Y0`` (N, N_STATES) initial
-        states, and per-run ``dt`` (s), ``n_steps``, ``save_every``,
-        ``bound``, ``window_start`` (s) and ``speed`` (m/s).
+    BatchRuns
+        Each run's loop parameters (:func:`scanvib.model.loop.pack_table`),
+        stepping (:func:`scanvib.sim.simulate.run_table`) and initial state.
+
+    Examples
+    --------
+    >>> from scanvib.config.params import PRESETS
+    >>> runs = run_arrays([PRESETS["paper"], PRESETS["paper"].with_values("controller", beta=80.0)])
+    >>> runs.params["beta"], runs.runs["n_steps"], runs.y0.shape
+    (array([160.,  80.]), array([30000, 30000]), (2, 9))
     """
-    n = len(configs)
-    arrays = {
-        "P": np.empty((n, N_PARAMS)),
-        "Y0": np.empty((n, N_STATES)),
-        "dt": np.empty(n),
-        "n_steps": np.empty(n, dtype=np.int64),
-        "save_every": np.empty(n, dtype=np.int64),
-        "bound": np.empty(n),
-        "window_start": np.empty(n),
-        "speed": np.empty(n),
-    }
-    for i, config in enumerate(configs):
-        sim = config.simulation
-        p = pack(config)
-        arrays["P"][i] = p
-        arrays["Y0"][i] = initial_state(p)
-        arrays["dt"][i] = sim.dt
-        arrays["n_steps"][i] = sim.n_steps
-        arrays["save_every"][i] = sim.save_every
-        arrays["bound"][i] = sim.divergence_bound
-        arrays["window_start"][i] = sim.window_start
-        arrays["speed"][i] = config.reference.speed
-    return arrays
+    params = pack_table(configs)
+    y0 = np.array([initial_state(p) for p in params]).reshape(len(configs), N_STATES)
+    return BatchRuns(params, run_table(configs), y0)
 
 
 @dataclass(frozen=True)
@@ -301,6 +346,16 @@ def simulate_many(
     -------
     BatchResult
         Metrics equal, bit for bit, to ``compute_metrics(simulate(config))``.
+
+    Examples
+    --------
+    Three gains β of the paper's design, shortened, on the calling thread:
+
+    >>> from scanvib.config.params import PRESETS
+    >>> base = PRESETS["paper"].with_values("simulation", duration=1.5, window_start=1.0)
+    >>> batch = simulate_many((base, {"controller.beta": [80.0, 160.0, 320.0]}), parallel=False)
+    >>> len(batch), batch.metrics.shape, bool(batch.failed.any())
+    (3, (3, 8), False)
     """
     configs = _as_configs(runs)
     n = len(configs)
@@ -312,43 +367,43 @@ def simulate_many(
     rows = np.zeros(n, dtype=np.int64)
     why = np.zeros(n, dtype=np.int64)
     fast = [i for i, c in enumerate(configs) if uses_rk4_kernel(c)]
-    arr = run_arrays([configs[i] for i in fast])
-    sizes = [
-        n_saved(int(s), int(e)) for s, e in zip(arr["n_steps"], arr["save_every"], strict=True)
-    ]
+    runs_in = run_arrays([configs[i] for i in fast])
+    sizes = [n_saved(int(r["n_steps"]), int(r["save_every"])) for r in runs_in.runs]
     offsets = np.zeros(len(fast) + 1, dtype=np.int64)
     if keep_trajectories:
         offsets[1:] = np.cumsum(sizes)
-    traj = np.empty((max(int(offsets[-1]), 1), N_OUT))
-    m_fast = np.empty((len(fast), N_METRICS))
-    f_fast = np.empty(len(fast), dtype=np.int64)
-    r_fast = np.empty(len(fast), dtype=np.int64)
-    w_fast = np.empty(len(fast), dtype=np.int64)
-    args = (arr["P"], arr["Y0"], arr["dt"], arr["n_steps"], arr["save_every"], arr["bound"])
-    args += (arr["window_start"], arr["speed"], bool(keep_trajectories), offsets, traj)
+    out = BatchOutputs(
+        metrics=np.empty((len(fast), N_METRICS)),
+        fail=np.empty(len(fast), dtype=np.int64),
+        rows=np.empty(len(fast), dtype=np.int64),
+        reason=np.empty(len(fast), dtype=np.int64),
+        traj=np.empty((max(int(offsets[-1]), 1), N_OUT)),
+        offsets=offsets,
+        keep=bool(keep_trajectories),
+    )
     if fast and parallel:
         old_threads = numba.get_num_threads()
         old_chunk = numba.set_parallel_chunksize(1)  # dynamic: runs may differ in cost
         try:
             if threads is not None:
                 numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
-            _batch_parallel(*args, m_fast, f_fast, r_fast, w_fast)
+            _batch_parallel(runs_in, out)
         finally:
             numba.set_parallel_chunksize(old_chunk)
             numba.set_num_threads(old_threads)
     elif fast:
-        _batch_serial(*args, m_fast, f_fast, r_fast, w_fast)
+        _batch_serial(runs_in, out)
     fast_idx = np.array(fast, dtype=np.int64)
-    metrics[fast_idx] = m_fast
-    fail[fast_idx] = f_fast
-    rows[fast_idx] = r_fast
-    why[fast_idx] = w_fast
+    metrics[fast_idx] = out.metrics
+    fail[fast_idx] = out.fail
+    rows[fast_idx] = out.rows
+    why[fast_idx] = out.reason
     diverged = np.where(fail >= 0, fail * np.array([c.simulation.dt for c in configs]), math.nan)
     failure = [KERNEL_TEXT.get(int(w), "") for w in why]
     trajectories: list[np.ndarray | None] | None = [None] * n if keep_trajectories else None
     if trajectories is not None:
         for k, i in enumerate(fast):
-            trajectories[i] = traj[offsets[k] : offsets[k] + rows[i]]
+            trajectories[i] = out.traj[offsets[k] : offsets[k] + rows[i]]
     for i, config in enumerate(configs):
         if not uses_rk4_kernel(config) or why[i] < 0:  # another path, or not screened
             why[i] = OK

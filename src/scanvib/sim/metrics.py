@@ -50,7 +50,25 @@ import numpy as np
 from numba import njit
 
 from scanvib.model.loop import COLUMNS
-from scanvib.sim.simulate import SimulationResult
+from scanvib.sim.results import SimulationResult
+
+__all__ = [
+    "METRIC_NAMES",
+    "N_ACC",
+    "N_METRICS",
+    "SETTLING_BAND",
+    "compute_metrics",
+    "detrended_peak_to_peak",
+    "detrended_ptp",
+    "metrics_add",
+    "metrics_dict",
+    "metrics_finish",
+    "metrics_of_rows",
+    "metrics_start",
+    "rms",
+    "settle_step",
+    "settling_time",
+]
 
 METRIC_NAMES = (
     "vib_rms",
@@ -234,12 +252,25 @@ def metrics_dict(values: np.ndarray) -> dict[str, float | None]:
 
 
 def rms(x: np.ndarray) -> float:
-    """Root mean square of the samples of ``x`` (NaN when empty)."""
+    """Root mean square of the samples of ``x`` (NaN when empty).
+
+    Examples
+    --------
+    >>> rms(np.array([3.0, -4.0, 0.0, 0.0]))
+    2.5
+    """
     return float(_rms(np.ascontiguousarray(x, dtype=float)))
 
 
 def detrended_peak_to_peak(t: np.ndarray, x: np.ndarray) -> float:
-    """Peak-to-peak of ``x`` after removing its least-squares line in ``t``."""
+    """Peak-to-peak of ``x`` after removing its least-squares line in ``t``.
+
+    Examples
+    --------
+    >>> t = np.linspace(0.0, 1.0, 5)
+    >>> round(detrended_peak_to_peak(t, 2.0 * t + np.array([0.0, 1.0, 0.0, 1.0, 0.0])), 12)
+    1.0
+    """
     t = np.ascontiguousarray(t, dtype=float)
     return float(detrended_ptp(t, np.ascontiguousarray(x, dtype=float), t.size))
 
@@ -248,6 +279,11 @@ def settling_time(t: np.ndarray, v: np.ndarray, target: float, band: float) -> f
     """First time after which ``|v - target| <= band * |target|`` holds to the end.
 
     Returns ``None`` when the last sample is outside the band.
+
+    Examples
+    --------
+    >>> settling_time(np.arange(5.0), np.array([0.0, 0.9, 1.05, 0.99, 1.0]), 1.0, 0.02)
+    3.0
     """
     t = np.ascontiguousarray(t, dtype=float)
     value = float(_settling(t, np.ascontiguousarray(v, dtype=float), target, band))
@@ -266,6 +302,15 @@ def compute_metrics(result: SimulationResult) -> dict[str, float | None]:
     -------
     dict
         Metric name → value (``settling_time`` may be ``None``).
+
+    Examples
+    --------
+    >>> from scanvib.config.params import PRESETS
+    >>> from scanvib.sim.simulate import simulate
+    >>> config = PRESETS["paper"].with_values("simulation", duration=1.5, window_start=1.0)
+    >>> m = compute_metrics(simulate(config))
+    >>> sorted(m) == sorted(METRIC_NAMES), bool(m["vib_rms"] > 0.0)
+    (True, True)
     """
     config = result.config
     data = np.ascontiguousarray(result.data, dtype=float)

@@ -18,7 +18,9 @@ import numpy as np
 from scanvib.config.params import Config
 from scanvib.discrete.sampled import N_CTRL, N_MEAS, DiscreteDesign
 from scanvib.errors import ParameterError
-from scanvib.sim.simulate import SimulationResult
+from scanvib.sim.results import SimulationResult
+
+__all__ = ["hold_resample", "input_config", "open_loop_design", "play"]
 
 
 def open_loop_design(config: Config, rate: float | None = None) -> DiscreteDesign:
@@ -45,6 +47,11 @@ def hold_resample(t: np.ndarray, u: np.ndarray, rate: float) -> np.ndarray:
     """The held input ``u`` (value at t[i] held until t[i+1]) at ``rate`` Hz from t[0].
 
     The result covers [t[0], t[-1]] (``floor((t[-1]-t[0])·rate) + 1`` samples).
+
+    Examples
+    --------
+    >>> hold_resample(np.array([0.0, 0.002, 0.005]), np.array([1.0, 2.0, 3.0]), 1000.0)
+    array([1., 1., 2., 2., 2., 3.])
     """
     n = math.floor((t[-1] - t[0]) * rate + 1e-9) + 1
     grid = t[0] + np.arange(n) / rate

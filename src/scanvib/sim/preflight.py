@@ -51,6 +51,7 @@ single runs always agree.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from numba import njit
@@ -68,18 +69,8 @@ from scanvib.errors import (
 )
 from scanvib.model.loop import (
     ATD,
+    LOOP_DTYPE,
     N_STATES,
-    P_CT,
-    P_FC,
-    P_FRICTION,
-    P_FV,
-    P_LINEAR,
-    P_OMEGA,
-    P_PASSIVE,
-    P_UPASS,
-    P_VD,
-    P_VSTICK,
-    P_XI,
     Q1,
     Q2,
     UC,
@@ -110,26 +101,29 @@ N_JAC = LOOP_STATES.size
 
 
 @njit(cache=True)
-def loop_jacobian(p: np.ndarray, J: np.ndarray) -> None:
+def loop_jacobian(p: Any, J: np.ndarray) -> None:
     """The linear part of the closed loop over :data:`LOOP_STATES`, into ``J`` (8 × 8).
 
     :func:`scanvib.model.loop.rhs` with V_d = 0 and the friction law replaced by its
     linear part (see the module docstring) is linear in the state, so its value
     at each unit vector is a column. x_t is left out: nothing depends on it.
+    ``p`` is the run's parameter record (:func:`scanvib.model.loop.pack`).
     """
-    q = p.copy()
-    q[P_VD] = 0.0
-    if q[P_LINEAR] == 0.0 and q[P_FRICTION] == VISCOUS_COULOMB and q[P_FV] > 0.0:
-        q[P_FC] = 0.0  # the Coulomb term is bounded: not part of the linear loop
-        q[P_VSTICK] = 0.0  # no stick band: f = g - f_v ẋ_s everywhere
+    linear = np.empty(1, LOOP_DTYPE)  # the linear part's parameters: a modified copy of p
+    linear[0] = p
+    q = linear[0]
+    q.speed = 0.0
+    if not q.linear and q.friction == VISCOUS_COULOMB and q.friction_viscous > 0.0:
+        q.friction_coulomb = 0.0  # the Coulomb term is bounded: not part of the linear loop
+        q.stick_velocity = 0.0  # no stick band: f = g - f_v ẋ_s everywhere
     else:
-        q[P_LINEAR] = 1.0
+        q.linear = True
     y = np.zeros(N_STATES)
     dy = np.zeros(N_STATES)
     for j in range(N_JAC):
         y[:] = 0.0
         y[LOOP_STATES[j]] = 1.0
-        rhs(y, q, dy)
+        rhs(y, linear[0], dy)
         for i in range(N_JAC):
             J[i, j] = dy[LOOP_STATES[i]]
 
@@ -292,7 +286,7 @@ def _routh(c: np.ndarray, n: int, margin: float) -> int:
 
 
 @njit(cache=True)
-def screen_run(p: np.ndarray, dt: float) -> int:
+def screen_run(p: Any, dt: float) -> int:
     """The pre-run rule of :func:`preflight` for a continuous RK4 run, in compiled code.
 
     Returns :data:`OK`, :data:`UNSTABLE` or :data:`RUNAWAY` when the verdict is
@@ -301,7 +295,7 @@ def screen_run(p: np.ndarray, dt: float) -> int:
     """
     J = np.empty((N_JAC, N_JAC))
     loop_jacobian(p, J)
-    passive = p[P_PASSIVE] != 0.0
+    passive = p.passive
     n = N_LOOP - 1 if passive else N_LOOP
     scale = 0.0
     for i in range(n):
@@ -318,7 +312,7 @@ def screen_run(p: np.ndarray, dt: float) -> int:
         c[k] /= r**k
     scale *= r
     if passive:
-        if p[P_CT] == 0.0 and p[P_UPASS] != 0.0:
+        if p.ct_mt == 0.0 and p.passive_input != 0.0:
             return RUNAWAY
     else:
         verdict = _routh(c, n, 1e-6)
@@ -332,7 +326,7 @@ def screen_run(p: np.ndarray, dt: float) -> int:
         a = abs(c[k]) / (2.0 if k == n else 1.0)
         bound = max(bound, a ** (1.0 / k))
     bound = 2.0 * bound * scale
-    w, xi = p[P_OMEGA], p[P_XI]
+    w, xi = p.omega, p.xi
     ref = w * (xi + math.sqrt(xi * xi - 1.0)) if xi > 1.0 else w
     if max(bound, ref) * dt > 2.5:
         return -1

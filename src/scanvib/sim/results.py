@@ -27,6 +27,16 @@ class SimulationResult:
     samples : numpy.ndarray or None
         Sampled controller only: per sample, the raw readings the controller
         got and its output (:data:`scanvib.sim.hybrid.SAMPLE_COLUMNS`).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from scanvib.config.params import PRESETS
+    >>> rows = np.zeros((3, len(COLUMNS)))
+    >>> rows[:, 0] = [0.0, 0.1, 0.2]
+    >>> result = SimulationResult(config=PRESETS["paper"], data=rows)
+    >>> result.t, result["rel_acc"].shape
+    (array([0. , 0.1, 0.2]), (3,))
     """
 
     config: Config

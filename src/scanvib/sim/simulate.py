@@ -1,13 +1,18 @@
 """Closed-loop simulation: a compiled fixed-step RK4 kernel and a reference path.
 
 ``solver = "rk4"`` (default) integrates :func:`scanvib.model.loop.rhs` with the
-classical fourth-order Runge-Kutta method in a numba kernel. The default step
-(0.5 ms) keeps the error in x̃_s of the paper's 3 s run far below 1e-4 of its
-peak; ``tests/test_simulate.py`` measures it against the reference path.
+classical fourth-order Runge-Kutta method (:func:`scanvib.sim.runge_kutta.rk_step`
+with :data:`~scanvib.sim.runge_kutta.RK4`) in a numba kernel. The default step
+``simulation.dt`` = 0.1 ms keeps the error in x̃_s of the paper's 3 s run far
+below 1e-4 of its peak; ``tests/sim/test_simulate.py`` measures it against the
+reference path.
 
 ``solver = "reference"`` integrates the same right-hand side with SciPy's
 ``solve_ivp`` (DOP853, ``reference_rtol``); it is slow but independent of the
 fixed step, and serves as a cross-check.
+
+The kernels take records: the loop parameters (:func:`scanvib.model.loop.pack`)
+and the run's stepping (:data:`RUN_DTYPE`, :func:`run_record`).
 
 Failed runs
 -----------
@@ -19,10 +24,11 @@ rule); every other growth is caught by the divergence bound during the run.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import Any
+
 import numpy as np
 from numba import njit
-from numba.core import cgutils
-from numba.extending import intrinsic
 
 from scanvib.config.params import Config
 from scanvib.errors import SimulationError, diverged
@@ -30,184 +36,156 @@ from scanvib.model.loop import (
     N_OUT,
     N_STATES,
     initial_state,
+    is_saved,
+    n_saved,
     output_row,
-    pack,
+    pack_table,
     rhs,
+    saved_rows,
 )
+from scanvib.sim.borrowing import borrow
 from scanvib.sim.budget import check_run
 from scanvib.sim.preflight import preflight
 from scanvib.sim.results import SimulationResult
+from scanvib.sim.runge_kutta import RK4, rk_step, scratch
+
+__all__ = [
+    "RUN_DTYPE",
+    "SimulationResult",
+    "loop_rates",
+    "output_times",
+    "rk4_kernel",
+    "run_record",
+    "run_table",
+    "simulate",
+    "uses_rk4_kernel",
+]
+
+#: The stepping of one run: step (s), number of steps, output stride, divergence
+#: bound on |state| and the start of the scan window of the metrics (s).
+RUN_DTYPE = np.dtype(
+    [
+        ("dt", "f8"),
+        ("n_steps", "i8"),
+        ("save_every", "i8"),
+        ("bound", "f8"),
+        ("window_start", "f8"),
+    ],
+    align=True,
+)
 
 
-@intrinsic
-def borrow(typingctx, arr):  # type: ignore[no-untyped-def]
-    """A view of ``arr`` that numba does not reference-count (compiled code only).
+def run_table(configs: Sequence[Config]) -> np.ndarray:
+    """The stepping of configurations (their ``[simulation]`` sections), shape (N,) of
+    :data:`RUN_DTYPE`.
 
-    Every array passed to a numba function, or sliced, costs an atomic
-    increment and decrement of its owner's reference count. In the inner RK4
-    loop that is dozens of atomic operations per step, which made the kernel
-    several times slower than plain C, and in a parallel batch the threads
-    would contend for the same counter. A borrowed view has no owner (its
-    ``meminfo`` is NULL), so those operations become no-ops.
-
-    It is only safe while the owner stays alive, so borrow the *arguments* of
-    a function, whose owners the caller holds for the whole call; never
-    return or store a borrowed view.
+    Examples
+    --------
+    >>> from scanvib.config.params import PRESETS
+    >>> coarse = PRESETS["paper"].with_values("simulation", dt=2e-4)
+    >>> run_table([PRESETS["paper"], coarse])["n_steps"]
+    array([30000, 15000])
     """
-
-    def codegen(context, builder, signature, args):  # type: ignore[no-untyped-def]
-        src = context.make_array(arr)(context, builder, value=args[0])
-        dst = context.make_array(arr)(context, builder)
-        dst.meminfo = cgutils.get_null_value(dst.meminfo.type)
-        dst.parent = cgutils.get_null_value(dst.parent.type)
-        dst.nitems = src.nitems
-        dst.itemsize = src.itemsize
-        dst.data = src.data
-        dst.shape = src.shape
-        dst.strides = src.strides
-        return dst._getvalue()
-
-    return arr(arr), codegen
+    table = np.zeros(len(configs), RUN_DTYPE)
+    table["dt"] = [c.simulation.dt for c in configs]
+    table["n_steps"] = [c.simulation.n_steps for c in configs]
+    table["save_every"] = [c.simulation.save_every for c in configs]
+    table["bound"] = [c.simulation.divergence_bound for c in configs]
+    table["window_start"] = [c.simulation.window_start for c in configs]
+    return table
 
 
-@njit(cache=True, inline="always")  # hot: inlined at numba-IR level
-def rk4_step(
-    y: np.ndarray,
-    p: np.ndarray,
-    dt: float,
-    k1: np.ndarray,
-    k2: np.ndarray,
-    k3: np.ndarray,
-    k4: np.ndarray,
-    tmp: np.ndarray,
-    bound: float,
-) -> bool:
-    """Advance ``y`` in place by one classical RK4 step of the closed loop.
+def run_record(config: Config) -> np.void:
+    """The stepping of one configuration: row 0 of :func:`run_table`.
 
-    This is the one copy of the stepping used by :func:`rk4_kernel` and by the
-    batch kernels of :mod:`scanvib.sim.batch`, so both produce the same bits.
-
-    Parameters
-    ----------
-    y : numpy.ndarray
-        State, length ``N_STATES``; overwritten with the state at t + dt.
-    p : numpy.ndarray
-        Packed parameter vector (:func:`scanvib.model.loop.pack`).
-    dt : float
-        Step, in s.
-    k1, k2, k3, k4, tmp : numpy.ndarray
-        Scratch vectors of length ``N_STATES``.
-    bound : float
-        Divergence bound on |state|.
-
-    Returns
-    -------
-    bool
-        ``False`` if a state left the bound or became NaN (``y`` is then
-        partly updated and must not be used).
+    Examples
+    --------
+    >>> from scanvib.config.params import PRESETS
+    >>> run = run_record(PRESETS["paper"])
+    >>> float(run["dt"]), int(run["n_steps"]), int(run["save_every"])
+    (0.0001, 30000, 1)
     """
-    rhs(y, p, k1)
-    for m in range(N_STATES):
-        tmp[m] = y[m] + 0.5 * dt * k1[m]
-    rhs(tmp, p, k2)
-    for m in range(N_STATES):
-        tmp[m] = y[m] + 0.5 * dt * k2[m]
-    rhs(tmp, p, k3)
-    for m in range(N_STATES):
-        tmp[m] = y[m] + dt * k3[m]
-    rhs(tmp, p, k4)
-    for m in range(N_STATES):
-        y[m] += dt / 6.0 * (k1[m] + 2.0 * k2[m] + 2.0 * k3[m] + k4[m])
-        if not abs(y[m]) <= bound:  # also catches NaN
-            return False
-    return True
-
-
-@njit(cache=True)
-def n_saved(n_steps: int, save_every: int) -> int:
-    """Number of output samples: t = 0, every ``save_every``-th step, and the last."""
-    n = n_steps // save_every + 1
-    if n_steps % save_every != 0:
-        n += 1
-    return n
-
-
-@njit(cache=True, inline="always")  # hot: inlined at numba-IR level
-def is_saved(i: int, n_steps: int, save_every: int) -> bool:
-    """Whether the state after step ``i`` (0-based) is an output sample."""
-    return (i + 1) % save_every == 0 or i + 1 == n_steps
+    return run_table([config])[0]
 
 
 @njit(cache=True)
 def _integrate(
-    y_: np.ndarray,
-    p_: np.ndarray,
-    dt: float,
-    n_steps: int,
-    save_every: int,
-    bound: float,
-    work_: np.ndarray,
-    out_: np.ndarray,
+    y_: np.ndarray, p: Any, run: Any, work_: np.ndarray, out_: np.ndarray
 ) -> tuple[int, int]:
     """The loop of :func:`rk4_kernel` on borrowed arguments; returns (rows, fail)."""
-    y, p, work, out = borrow(y_), borrow(p_), borrow(work_), borrow(out_)
-    k1, k2, k3, k4, tmp = work[0], work[1], work[2], work[3], work[4]
+    y, work, out = borrow(y_), borrow(work_), borrow(out_)
+    n_steps, save_every, dt, bound = run.n_steps, run.save_every, run.dt, run.bound
     output_row(0.0, y, p, out[0])
     j = 1
     for i in range(n_steps):
-        if not rk4_step(y, p, dt, k1, k2, k3, k4, tmp, bound):
+        if not rk_step(rhs, y, p, dt, RK4, work, bound, N_STATES):
             return j, i + 1
-        if is_saved(i, n_steps, save_every):
+        if is_saved(i + 1, n_steps, save_every):
             output_row((i + 1) * dt, y, p, out[j])
             j += 1
     return j, -1
 
 
 @njit(cache=True)
-def rk4_kernel(
-    y0: np.ndarray, p: np.ndarray, dt: float, n_steps: int, save_every: int, bound: float
-) -> tuple[np.ndarray, int]:
+def rk4_kernel(y0: np.ndarray, p: Any, run: Any) -> tuple[np.ndarray, int]:
     """Fixed-step RK4 integration of the closed loop.
 
     Parameters
     ----------
     y0 : numpy.ndarray
         Initial state, length ``N_STATES``.
-    p : numpy.ndarray
-        Packed parameter vector (:func:`scanvib.model.loop.pack`).
-    dt : float
-        Step, in s.
-    n_steps : int
-        Number of steps.
-    save_every : int
-        Keep every n-th step (the first and last sample are always kept).
-    bound : float
-        Divergence bound on |state|.
+    p : numpy.void
+        Loop parameters (:func:`scanvib.model.loop.pack`).
+    run : numpy.void
+        Step, number of steps, output stride and divergence bound (:func:`run_record`).
 
     Returns
     -------
     out : numpy.ndarray
-        Output rows, shape (n_saved, N_OUT).
+        Output rows (:func:`scanvib.model.loop.is_saved`), shape (n_saved, N_OUT).
     fail : int
         -1 on success, else the step index at which the state left the bound.
+
+    Examples
+    --------
+    >>> from scanvib.config.params import PRESETS
+    >>> from scanvib.model.loop import pack
+    >>> config = PRESETS["paper"].with_values("simulation", duration=1.5, window_start=1.0)
+    >>> p = pack(config)
+    >>> out, fail = rk4_kernel(initial_state(p), p, run_record(config))
+    >>> out.shape, fail
+    ((15001, 12), -1)
     """
-    out = np.empty((n_saved(n_steps, save_every), N_OUT))
+    out = np.empty((n_saved(run.n_steps, run.save_every), N_OUT))
     y = y0.copy()
-    work = np.empty((5, N_STATES))
-    j, fail = _integrate(y, p, dt, n_steps, save_every, bound, work, out)
+    work = scratch(RK4, N_STATES)
+    j, fail = _integrate(y, p, run, work, out)
     return out[:j], fail
 
 
 @njit(cache=True)
-def _rhs_array(y: np.ndarray, p: np.ndarray) -> np.ndarray:
+def loop_rates(y: np.ndarray, params: np.ndarray) -> np.ndarray:
+    """dy/dt of the closed loop at state ``y``, as a new array (for SciPy's solvers).
+
+    ``params`` is a one-record table (:func:`scanvib.model.loop.pack_table`):
+    called from Python, an array is passed much faster than a record.
+
+    Examples
+    --------
+    >>> from scanvib.config.params import PRESETS
+    >>> from scanvib.model.loop import ATD, pack_table
+    >>> float(loop_rates(np.zeros(N_STATES), pack_table([PRESETS["paper"]]))[ATD])
+    6.050000000000001
+    """
     dy = np.empty(N_STATES)
-    rhs(y, p, dy)
+    rhs(y, params[0], dy)
     return dy
 
 
 @njit(cache=True)
-def _outputs(t: np.ndarray, ys: np.ndarray, p: np.ndarray) -> np.ndarray:
+def _outputs(t: np.ndarray, ys: np.ndarray, params: np.ndarray) -> np.ndarray:
     out = np.empty((t.size, N_OUT))
+    p = params[0]
     for i in range(t.size):
         output_row(t[i], ys[:, i], p, out[i])
     return out
@@ -218,7 +196,7 @@ def _diverged(t: float) -> SimulationError:
     return diverged(t)
 
 
-def _run_reference(config: Config, p: np.ndarray, t_out: np.ndarray) -> np.ndarray:
+def _run_reference(config: Config, params: np.ndarray, t_out: np.ndarray) -> np.ndarray:
     """Integrate with SciPy DOP853 and evaluate the outputs at ``t_out``."""
     from scipy.integrate import solve_ivp  # lazy: importing it costs ~0.7 s of start-up
 
@@ -230,9 +208,9 @@ def _run_reference(config: Config, p: np.ndarray, t_out: np.ndarray) -> np.ndarr
 
     escape.terminal = True  # type: ignore[attr-defined]
     sol = solve_ivp(
-        lambda _t, y: _rhs_array(y, p),
+        lambda _t, y: loop_rates(y, params),
         (0.0, float(t_out[-1])),
-        initial_state(p),
+        initial_state(params[0]),
         method="DOP853",
         t_eval=t_out,
         rtol=sim.reference_rtol,
@@ -244,16 +222,21 @@ def _run_reference(config: Config, p: np.ndarray, t_out: np.ndarray) -> np.ndarr
         raise _diverged(float(t_fail))
     if sol.status != 0:
         raise SimulationError(f"reference solver failed: {sol.message}")
-    return _outputs(sol.t, np.ascontiguousarray(sol.y), p)
+    return _outputs(sol.t, np.ascontiguousarray(sol.y), params)
 
 
 def output_times(config: Config) -> np.ndarray:
-    """The sample times of a run: every ``save_every``-th step, plus the last."""
+    """The sample times of a run: every ``save_every``-th step, plus the last (s).
+
+    Examples
+    --------
+    >>> from scanvib.config.params import PRESETS
+    >>> config = PRESETS["paper"].with_values("simulation", save_every=7)
+    >>> output_times(config)[-3:]
+    array([2.9988, 2.9995, 3.    ])
+    """
     sim = config.simulation
-    steps = np.arange(0, sim.n_steps + 1, sim.save_every)
-    if steps[-1] != sim.n_steps:
-        steps = np.append(steps, sim.n_steps)
-    return steps * sim.dt
+    return saved_rows(sim.n_steps, sim.save_every) * sim.dt
 
 
 def uses_rk4_kernel(config: Config) -> bool:
@@ -303,6 +286,18 @@ def simulate(config: Config, *, check_loop: bool = True) -> SimulationResult:
     SimulationError
         If the run fails (:class:`~scanvib.errors.RunFailedError`: an
         unstable loop, at t = 0) or diverges; the message names the time.
+
+    Examples
+    --------
+    The paper's run, shortened, one row per millisecond:
+
+    >>> from scanvib.config.params import PRESETS
+    >>> config = PRESETS["paper"].with_values("simulation", duration=1.5, window_start=1.0)
+    >>> result = simulate(config.with_values("simulation", save_every=10))
+    >>> result.data.shape
+    (1501, 12)
+    >>> bool(abs(result["drive_vel"][-1] - 0.05) < 1e-3)  # at V_d = 0.05 m/s
+    True
     """
     check_run(config)
     if check_loop and (failure := preflight(config)) is not None:
@@ -314,14 +309,12 @@ def simulate(config: Config, *, check_loop: bool = True) -> SimulationResult:
 
         # preflight() has applied every rule of run_design already (one design, one rule).
         return simulate_sampled(config, check_loop=False)
-    sim = config.simulation
-    p = pack(config)
+    params = pack_table([config])
     if not uses_rk4_kernel(config):
-        data = _run_reference(config, p, output_times(config))
+        data = _run_reference(config, params, output_times(config))
     else:
-        data, fail = rk4_kernel(
-            initial_state(p), p, sim.dt, sim.n_steps, sim.save_every, sim.divergence_bound
-        )
+        p = params[0]
+        data, fail = rk4_kernel(initial_state(p), p, run_record(config))
         if fail >= 0:
-            raise _diverged(fail * sim.dt)
+            raise _diverged(fail * config.simulation.dt)
     return SimulationResult(config=config, data=data)

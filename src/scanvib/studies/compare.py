@@ -55,7 +55,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -69,16 +68,51 @@ from scanvib.discrete.sampled import (
     N_MEAS,
     DiscreteDesign,
     continuous_matrices,
-    design_from_config,
+    design_discrete,
     zoh,
 )
 from scanvib.discrete.shapers import Shaper
 from scanvib.discrete.shapers import design as design_shaper
 from scanvib.errors import ParameterError, SimulationError
+from scanvib.io.progress import ProgressOption, steps
 from scanvib.rig.scan import job_duration, speed_command
 from scanvib.sim.hybrid import run_design
 from scanvib.sim.metrics import METRIC_NAMES, SETTLING_BAND, compute_metrics, rms
 from scanvib.sim.simulate import SimulationResult
+
+__all__ = [
+    "DEFAULT_RATE",
+    "EI_VTOL",
+    "EXTRA_NAMES",
+    "METHODS",
+    "MODE_ERRORS",
+    "RASTER_TAIL_MAX",
+    "RASTER_TAIL_TAUS",
+    "SHAPED",
+    "SLOW_FACTOR",
+    "STUDY_SETS",
+    "Cell",
+    "Comparison",
+    "Outcome",
+    "Scenario",
+    "build_cell",
+    "check_cost_of",
+    "design_method",
+    "finish_time",
+    "method_config",
+    "raster_tail",
+    "run_cell",
+    "run_compare",
+    "sampled_base",
+    "scenarios",
+    "section5",
+    "select",
+    "slower",
+    "study_configs",
+    "velocity_matched_design",
+    "vib_rms_end",
+    "with_mems_sensors",
+]
 
 #: Sample rate of every method when the base configuration is continuous, Hz.
 DEFAULT_RATE = 1000.0
@@ -253,13 +287,13 @@ def method_config(config: Config, method: str) -> Config:
     return config.with_values("controller", kind="paper", feedforward=False, alpha=0.0)
 
 
-def open_loop_design(config: Config) -> DiscreteDesign:
+def velocity_matched_design(config: Config) -> DiscreteDesign:
     """u[k] = (c_t/b_t)·V_cmd[k]: the velocity-matched input, following the command.
 
     Only the reference filter of Eq. (10) runs (so v_td is recorded); limits
     and sample period as for every method; no sensor is read, so no fault check.
     """
-    base = design_from_config(config)
+    base = design_discrete(config)
     A, B = continuous_matrices(config.with_values("controller", kind="paper"))
     keep = np.zeros_like(A)
     keep[[CVTD, CATD]] = 1.0
@@ -275,9 +309,9 @@ def open_loop_design(config: Config) -> DiscreteDesign:
 def design_method(nominal: Config, method: str) -> tuple[DiscreteDesign, Shaper | None]:
     """The design of ``method`` from the nominal configuration of that method."""
     if method in ("paper", "paper_ff"):
-        return design_from_config(nominal), None
+        return design_discrete(nominal), None
     if method.startswith("passive"):
-        return open_loop_design(nominal), None
+        return velocity_matched_design(nominal), None
     shaper = design_shaper(SHAPED[method], *mode(nominal), EI_VTOL) if method in SHAPED else None
     return pi_design(nominal, notch=method == "pi_notch"), shaper
 
@@ -399,19 +433,23 @@ def run_compare(
     *,
     only: list[str] | None = None,
     methods: list[str] | None = None,
-    progress: Callable[[str], None] | None = None,
+    progress: ProgressOption = None,
 ) -> Comparison:
     """Run every method (or ``methods``) on every scenario (or those named in ``only``).
+
+    ``progress``: a bar of the cells on standard error (:func:`scanvib.io.progress.steps`;
+    ``None`` draws it on a terminal only, a callable receives each cell's name instead).
 
     Raises :class:`~scanvib.errors.ParameterError` for an unknown name or a
     scenario the base configuration cannot make.
     """
     chosen, names = select(base, only, methods)
     outcomes: dict[str, dict[str, Outcome]] = {}
-    for scenario in chosen:
-        outcomes[scenario.name] = {}
-        for method in names:
-            if progress is not None:
-                progress(f"{scenario.name}/{method}")
-            outcomes[scenario.name][method] = run_cell(build_cell(scenario, method))
+    with steps(len(chosen) * len(names), "compare", progress) as job:
+        for scenario in chosen:
+            outcomes[scenario.name] = {}
+            for method in names:
+                job.begin(f"{scenario.name}/{method}")
+                outcomes[scenario.name][method] = run_cell(build_cell(scenario, method))
+                job.done()
     return Comparison(sampled_base(base), chosen, outcomes)

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -30,10 +29,30 @@ import numpy as np
 from scanvib.config.params import Config, SensorParams
 from scanvib.errors import ParameterError
 from scanvib.io.files import prepare_dir, provenance, write_json, write_text
+from scanvib.io.progress import ProgressOption, Steps, steps
 from scanvib.sim.metrics import METRIC_NAMES, compute_metrics
 from scanvib.sim.simulate import SimulationResult, simulate
 from scanvib.studies.paper import Run
 from scanvib.version import __version__
+
+__all__ = [
+    "DEFAULT_SEEDS",
+    "EXPERIMENT_DEFAULTS",
+    "EXTRA_NAMES",
+    "PAIRS",
+    "SEED_COLUMNS",
+    "SPREAD_RUNS",
+    "STUDY_SETS",
+    "Experiment",
+    "check_options",
+    "experiment_runs",
+    "extra_metrics",
+    "ideal_sensors",
+    "reduction_db",
+    "run_experiment",
+    "seed_spread",
+    "write_experiment",
+]
 
 #: Defaults of the experiment, applied on top of the preset (``mems`` for the
 #: ``experiment`` command) and below ``--config``, the named flags and ``--set``.
@@ -132,18 +151,34 @@ def _vib_rms(config: Config) -> float:
     return float(compute_metrics(simulate(config))["vib_rms"] or math.nan)
 
 
-def seed_spread(base: Config, count: int, first: dict[str, float]) -> list[dict[str, float]]:
+#: Runs of each further plate of :func:`seed_spread` (controlled, passive, controlled_ideal).
+SPREAD_RUNS = 3
+
+
+def seed_spread(
+    base: Config, count: int, first: dict[str, float], job: Steps | None = None
+) -> list[dict[str, float]]:
     """The reduction on ``count`` plates: seeds base + k for the surface and the sensors.
 
-    ``first`` holds the vib_rms values of k = 0 (the main runs), which are not rerun.
+    ``first`` holds the vib_rms values of k = 0 (the main runs), which are not rerun;
+    ``job`` (:func:`scanvib.io.progress.steps`) counts the runs of the other plates.
     """
     rows = []
+
+    def vib_rms(run: Run, k: int) -> float:
+        if job is not None:
+            job.begin(f"{run.name} (plate {k + 1} of {count})")
+        value = _vib_rms(run.config)
+        if job is not None:
+            job.done()
+        return value
+
     for k in range(count):
         cfg = base.with_values("surface", seed=base.surface.seed + k)
         cfg = cfg.with_values("sensors", seed=base.sensors.seed + k)
         seeds = (cfg.surface.seed, cfg.sensors.seed)
-        runs = experiment_runs(cfg)[:3]  # controlled, passive, controlled_ideal
-        vib = first if k == 0 else {r.name: _vib_rms(r.config) for r in runs}
+        runs = experiment_runs(cfg)[:SPREAD_RUNS]  # controlled, passive, controlled_ideal
+        vib = first if k == 0 else {r.name: vib_rms(r, k) for r in runs}
         vp, vc, vi = (vib[n] for n in ("passive", "controlled", "controlled_ideal"))
         dbs = (reduction_db(vp, vc), reduction_db(vp, vi))
         rows.append(dict(zip(SEED_COLUMNS, (*seeds, vp, vc, vi, *dbs), strict=True)))
@@ -171,7 +206,7 @@ def check_options(base: Config, seeds: int) -> None:
     costs = [run_cost(r.config) for r in runs]
     for run in runs:
         check_run(run.config)  # each run alone, named by its field
-    seconds = sum(c[1] for c in costs) + (seeds - 1) * sum(c[1] for c in costs[:3])
+    seconds = sum(c[1] for c in costs) + (seeds - 1) * sum(c[1] for c in costs[:SPREAD_RUNS])
     check_cost(
         f"seeds = {seeds} ({len(runs)} runs, then 3 on each of {seeds - 1} more plates)",
         nbytes=sum(c[0] for c in costs) + seeds * len(SEED_COLUMNS) * 8.0,
@@ -181,10 +216,14 @@ def check_options(base: Config, seeds: int) -> None:
 
 
 def run_experiment(
-    base: Config, seeds: int = DEFAULT_SEEDS, progress: Callable[[str], None] | None = None
+    base: Config, seeds: int = DEFAULT_SEEDS, progress: ProgressOption = None
 ) -> Experiment:
     """Simulate every run of :func:`experiment_runs` and the seed spread over
-    ``seeds`` plates (≥ 1; see :func:`check_options`); ``progress`` gets each run's name.
+    ``seeds`` plates (≥ 1; see :func:`check_options`).
+
+    ``progress``: a bar of all runs on standard error (:func:`scanvib.io.progress.steps`;
+    ``None`` on a terminal outside CI, ``True``/``False`` forced); a callable instead
+    receives each run's name, then ``seed spread (N plates)``.
 
     Raises :class:`~scanvib.errors.SimulationError` if a run diverges.
     """
@@ -192,19 +231,24 @@ def run_experiment(
     runs = experiment_runs(base)
     results: dict[str, SimulationResult] = {}
     metrics: dict[str, dict[str, float | None]] = {}
-    for run in runs:
-        if progress is not None:
-            progress(run.name)
-        result = results[run.name] = simulate(run.config)
-        metrics[run.name] = compute_metrics(result) | extra_metrics(result) | {"reduction_db": None}
-    for _, ctrl, pas in PAIRS:
-        vp, vc = metrics[pas]["vib_rms"], metrics[ctrl]["vib_rms"]
-        assert vp is not None and vc is not None
-        metrics[ctrl]["reduction_db"] = reduction_db(vp, vc)
-    if progress is not None and seeds > 1:
-        progress(f"seed spread ({seeds} plates)")
-    first = {name: float(metrics[name]["vib_rms"] or math.nan) for name in results}
-    return Experiment(base, runs, results, metrics, seed_spread(base, seeds, first))
+    total = len(runs) + SPREAD_RUNS * (seeds - 1)
+    with steps(total, "experiment", progress) as job:
+        for run in runs:
+            job.begin(run.name)
+            result = results[run.name] = simulate(run.config)
+            metrics[run.name] = (
+                compute_metrics(result) | extra_metrics(result) | {"reduction_db": None}
+            )
+            job.done()
+        for _, ctrl, pas in PAIRS:
+            vp, vc = metrics[pas]["vib_rms"], metrics[ctrl]["vib_rms"]
+            assert vp is not None and vc is not None
+            metrics[ctrl]["reduction_db"] = reduction_db(vp, vc)
+        if callable(progress) and seeds > 1:
+            progress(f"seed spread ({seeds} plates)")
+        first = {name: float(metrics[name]["vib_rms"] or math.nan) for name in results}
+        spread = seed_spread(base, seeds, first, None if callable(progress) else job)
+    return Experiment(base, runs, results, metrics, spread)
 
 
 def _fmt(value: float | None, spec: str = ".17g") -> str:

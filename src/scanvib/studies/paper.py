@@ -8,7 +8,6 @@ writes the figures, ``metrics.csv``, ``params.json`` and ``report.md``.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -16,9 +15,28 @@ import numpy as np
 
 from scanvib.config.params import Config
 from scanvib.io.files import prepare_dir, provenance, write_json, write_text
+from scanvib.io.progress import ProgressOption, steps
 from scanvib.sim.metrics import METRIC_NAMES, compute_metrics
 from scanvib.sim.simulate import SimulationResult, simulate
 from scanvib.version import __version__
+
+__all__ = [
+    "CAPTIONS",
+    "FAR_LARGER_RATIO",
+    "FIG4_BETAS",
+    "FOLLOW_TOLERANCE",
+    "LITERAL_PASSIVE_INPUT",
+    "LONG_RUN",
+    "STUDY_SETS",
+    "Claim",
+    "Run",
+    "Study",
+    "check_claims",
+    "check_study",
+    "paper_runs",
+    "run_study",
+    "write_study",
+]
 
 #: The β values of Fig. 4.
 FIG4_BETAS = (5.0, 10.0, 160.0)
@@ -220,17 +238,28 @@ def check_study(base: Config) -> None:
     )
 
 
-def run_study(base: Config, progress: Callable[[str], None] | None = None) -> Study:
-    """Simulate every run of :func:`paper_runs` and check the claims (after :func:`check_study`)."""
+def run_study(base: Config, progress: ProgressOption = None) -> Study:
+    """Simulate every run of :func:`paper_runs` and check the claims (after :func:`check_study`).
+
+    Parameters
+    ----------
+    base : Config
+        The design the runs vary.
+    progress : bool, None or callable
+        A bar of the runs on standard error (:func:`scanvib.io.progress.steps`):
+        ``None`` on a terminal outside CI, ``True``/``False`` forced; a callable
+        instead receives each run's name before it runs.
+    """
     check_study(base)
     runs = paper_runs(base)
     results: dict[str, SimulationResult] = {}
     metrics: dict[str, dict[str, float | None]] = {}
-    for run in runs:
-        if progress is not None:
-            progress(run.name)
-        results[run.name] = simulate(run.config)
-        metrics[run.name] = compute_metrics(results[run.name])
+    with steps(len(runs), "paper study", progress) as job:
+        for run in runs:
+            job.begin(run.name)
+            results[run.name] = simulate(run.config)
+            metrics[run.name] = compute_metrics(results[run.name])
+            job.done()
     return Study(runs, results, metrics, check_claims(results, metrics))
 
 

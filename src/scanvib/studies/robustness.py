@@ -38,7 +38,6 @@ import concurrent.futures
 import dataclasses
 import math
 import os
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -46,15 +45,41 @@ from typing import Any
 import numpy as np
 
 from scanvib.config.params import Config, PlantParams
-from scanvib.discrete.sampled import design_from_config
+from scanvib.discrete.sampled import design_discrete
 from scanvib.errors import ParameterError, SimulationError
 from scanvib.io.files import csv_text, prepare_dir, provenance, write_json, write_text
+from scanvib.io.progress import ProgressOption, Steps, steps
 from scanvib.sim.budget import check_cost, check_run, memory_limit, run_cost
 from scanvib.sim.hybrid import simulate_sampled
 from scanvib.sim.metrics import METRIC_NAMES, compute_metrics
 from scanvib.sim.simulate import SimulationResult, simulate
 from scanvib.studies.experiment import EXPERIMENT_DEFAULTS, extra_metrics
 from scanvib.version import __version__
+
+__all__ = [
+    "BYTES_PER_RUN",
+    "COLUMNS",
+    "GROWTH_LIMIT",
+    "HALVES",
+    "INTS",
+    "LEVEL_LIMIT",
+    "PERCENTILES",
+    "RATIOS",
+    "ROBUSTNESS_DEFAULTS",
+    "STUDY_SETS",
+    "WORST",
+    "Robustness",
+    "check_options",
+    "classify",
+    "draw",
+    "perturbed_plant",
+    "run_one",
+    "run_robustness",
+    "simulate_mismatched",
+    "summary",
+    "window_halves",
+    "write_robustness",
+]
 
 #: The plant ratios that are perturbed.
 RATIOS = ("bt_mt", "ct_mt", "ks_ms", "cs_ms", "d")
@@ -162,7 +187,7 @@ def simulate_mismatched(
     """
     truth = dataclasses.replace(nominal, plant=plant)
     try:
-        return simulate_sampled(truth, design=design_from_config(nominal)), math.nan
+        return simulate_sampled(truth, design=design_discrete(nominal)), math.nan
     except SimulationError as exc:
         if exc.time is None:
             raise
@@ -211,6 +236,24 @@ def _run_chunk(nominal: Config, factors: np.ndarray, seeds: np.ndarray) -> list[
     return [run_one(nominal, f, s) for f, s in zip(factors, seeds, strict=True)]
 
 
+def _run_all(
+    nominal: Config, factors: np.ndarray, seeds: np.ndarray, workers: int, job: Steps
+) -> list[dict[str, float]]:
+    """The rows of every draw, in draw order; ``job`` counts them as they finish."""
+    if workers == 1:
+        rows = []
+        for f, s in zip(factors, seeds, strict=True):
+            rows.append(run_one(nominal, f, s))
+            job.done()
+        return rows
+    chunks = [c for c in np.array_split(np.arange(len(factors)), 4 * workers) if c.size]
+    with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
+        jobs = [pool.submit(_run_chunk, nominal, factors[c], seeds[c]) for c in chunks]
+        for future in concurrent.futures.as_completed(jobs):
+            job.done(len(future.result()))
+        return [row for future in jobs for row in future.result()]
+
+
 @dataclass(frozen=True)
 class Robustness:
     """Result of :func:`run_robustness`: the nominal ``base``, the options, the run
@@ -239,14 +282,17 @@ def run_robustness(
     spread: float = DEFAULT_SPREAD,
     seed: int = 0,
     workers: int | None = None,
-    progress: Callable[[str], None] | None = None,
+    progress: ProgressOption = None,
 ) -> Robustness:
     """The seeded Monte Carlo of the module docstring on the nominal ``base``.
 
     ``runs`` ≥ 1 draws; factors uniform in [1 − ``spread``, 1 + ``spread``]
     (0 ≤ spread < 1); ``seed`` ≥ 0 seeds the draws; ``workers`` processes
-    (default: all cores; 1: this process; the table does not depend on it);
-    ``progress`` gets a short message before the nominal run and the batch.
+    (default: all cores; 1: this process; the table does not depend on it).
+    ``progress``: a bar of the nominal run and the draws on standard error
+    (:func:`scanvib.io.progress.steps`; ``None`` on a terminal outside CI,
+    ``True``/``False`` forced); a callable instead receives a short message
+    before the nominal run and before the batch.
     """
     check_options(runs, spread, seed, workers, base)
     if base.controller.sample_rate <= 0:
@@ -254,23 +300,17 @@ def run_robustness(
             f"controller.sample_rate = {base.controller.sample_rate!r} is out of range for the "
             "robustness study; allowed: > 0 Hz (the sampled controller, e.g. --preset mems)"
         )
-    if progress is not None:
-        progress("nominal run")
-    nominal_result = simulate(base)
-    first, second = window_halves(nominal_result)
-    nominal = compute_metrics(nominal_result) | {"growth": second / first}
-    nominal["speed_error_mean"] = extra_metrics(nominal_result)["speed_error_mean"]
-    factors, seeds = draw(runs, spread, seed)
     workers = min(workers or os.cpu_count() or 1, runs)
-    if progress is not None:
-        progress(f"{runs} runs on {workers} process{'es' if workers > 1 else ''}")
-    if workers == 1:
-        rows = _run_chunk(base, factors, seeds)
-    else:
-        chunks = np.array_split(np.arange(runs), 4 * workers)
-        with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
-            jobs = [pool.submit(_run_chunk, base, factors[c], seeds[c]) for c in chunks if c.size]
-            rows = [row for job in jobs for row in job.result()]
+    with steps(runs + 1, "robustness", progress) as job:
+        job.begin("nominal run")
+        nominal_result = simulate(base)
+        job.done()
+        first, second = window_halves(nominal_result)
+        nominal = compute_metrics(nominal_result) | {"growth": second / first}
+        nominal["speed_error_mean"] = extra_metrics(nominal_result)["speed_error_mean"]
+        factors, seeds = draw(runs, spread, seed)
+        job.begin(f"{runs} runs on {workers} process{'es' if workers > 1 else ''}")
+        rows = _run_all(base, factors, seeds, workers, job)
     table = np.array([[row.get(c, math.nan) for c in COLUMNS] for row in rows])
     col = {c: table[:, i] for i, c in enumerate(COLUMNS)}  # views into the table
     nominal_vib = float(nominal["vib_rms"] or math.nan)

@@ -13,6 +13,11 @@ Every run's configuration is validated by the parameter dataclasses before
 anything runs, including cross-field and cross-section rules
 (``simulation.dt <= duration``, rig features that need a sampled controller),
 so a sweep never fails half-way on bad input.
+
+A :class:`Sweep` is a :class:`~scanvib.config.runs.RunTable` (its
+:attr:`Sweep.table`: a product of the axes, or the sample columns) plus what a
+sweep adds: the cost checks, the check that every swept key takes effect, and
+the definition stored in its manifest.
 """
 
 from __future__ import annotations
@@ -24,7 +29,7 @@ import itertools
 import json
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -36,6 +41,27 @@ from scanvib.config.sources import parse_value, split_key
 from scanvib.errors import ConfigError
 from scanvib.sim.budget import check_cost, check_run, format_bytes, memory_limit, run_cost
 from scanvib.version import __version__
+
+__all__ = [
+    "BYTES_PER_CONFIG",
+    "BYTES_PER_VALUE",
+    "COST_SAMPLES",
+    "EFFECT_SAMPLES",
+    "GRID_SYNTAX",
+    "REFUSAL_SAMPLES",
+    "SAMPLES_MEMORY_FACTOR",
+    "SAMPLES_SECONDS_PER_BYTE",
+    "SECONDS_PER_CONFIG",
+    "SECONDS_PER_VALUE",
+    "Axis",
+    "Sweep",
+    "canonical",
+    "check_axes",
+    "check_sweep_cost",
+    "parse_axis",
+    "parse_grid",
+    "read_samples",
+]
 
 GRID_SYNTAX = "KEY=START:STOP:COUNT or KEY=V1,V2,..."
 
@@ -310,12 +336,23 @@ class Sweep:
         Grid values of each key (Cartesian product, last key fastest).
     samples : dict, optional
         Sample table: key → one value per run.
+    table : RunTable
+        The runs: the product of ``axes`` or the ``samples`` columns.
     """
 
     base: Config
     keys: tuple[str, ...]
     axes: tuple[tuple[Any, ...], ...] | None = None
     samples: dict[str, list[Any]] | None = None
+    table: RunTable = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if self.axes is not None:
+            table = RunTable.product(self.base, dict(zip(self.keys, self.axes, strict=True)))
+        else:
+            assert self.samples is not None
+            table = RunTable(self.base, {k: self.samples[k] for k in self.keys})
+        object.__setattr__(self, "table", table)
 
     @classmethod
     def from_grid(cls, base: Config, items: Sequence[str]) -> Sweep:
@@ -362,22 +399,11 @@ class Sweep:
         return sweep
 
     def __len__(self) -> int:
-        if self.axes is not None:
-            return math.prod(len(a) for a in self.axes)
-        assert self.samples is not None
-        return len(next(iter(self.samples.values())))
+        return len(self.table)
 
     def columns(self, start: int, stop: int) -> dict[str, list[Any]]:
         """The varied values of runs ``start`` to ``stop`` (exclusive), by key."""
-        if self.samples is not None:
-            return {k: v[start:stop] for k, v in self.samples.items()}
-        assert self.axes is not None
-        shape = tuple(len(a) for a in self.axes)
-        index = np.unravel_index(np.arange(start, stop), shape)
-        return {
-            key: [axis[i] for i in idx.tolist()]
-            for key, axis, idx in zip(self.keys, self.axes, index, strict=True)
-        }
+        return self.table.rows(start, stop)
 
     def check_effect(self, n: int = EFFECT_SAMPLES) -> None:
         """Refuse a swept key that takes effect in none of the runs.
@@ -393,9 +419,7 @@ class Sweep:
             return
         rng = np.random.default_rng(1)
         picks = {0, len(self) - 1, *rng.integers(len(self), size=min(n, len(self))).tolist()}
-        configs = [
-            c for i in sorted(picks) for c in RunTable(self.base, self.columns(i, i + 1)).configs()
-        ]
+        configs = [c for i in sorted(picks) for c in self.table.configs(i, i + 1)]
         check_settings(configs[0], self.keys, runs=configs[1:])
         self._check_some_run_allowed(configs[:REFUSAL_SAMPLES])
 
@@ -423,7 +447,7 @@ class Sweep:
         About 10 µs a run; nothing is kept.
         """
         for lo in range(0, len(self), chunk):
-            RunTable(self.base, self.columns(lo, min(lo + chunk, len(self)))).configs()
+            self.table.configs(lo, min(lo + chunk, len(self)))
 
     def definition(self) -> dict[str, Any]:
         """What identifies the sweep's results (stored in its manifest)."""

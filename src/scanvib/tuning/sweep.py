@@ -41,10 +41,7 @@ from __future__ import annotations
 
 import contextlib
 import json
-import math
 import shutil
-import sys
-import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -56,11 +53,26 @@ from scanvib.config.effect import check_settings
 from scanvib.config.validation import MATCHED
 from scanvib.errors import ConfigError, OutputError, ParameterError
 from scanvib.io.files import atomic_open, check_file_target, sidecar_path, write_json
+from scanvib.io.progress import progress_bar
 from scanvib.sim.budget import check_cost, format_bytes
 from scanvib.sim.metrics import METRIC_NAMES
 from scanvib.tuning.chunk import FAILURE_COLUMN, STATUS_COLUMN, compute_chunk
 from scanvib.tuning.grid import BYTES_PER_CONFIG, Sweep
 from scanvib.tuning.lock import lock_path, parts_dir, sweep_lock
+
+__all__ = [
+    "BAR_FORMAT",
+    "CELL_BYTES",
+    "FORMATS",
+    "STUDY_SETS",
+    "Executor",
+    "SweepReport",
+    "SweepRunner",
+    "csv_rows",
+    "failed",
+    "run_sweep",
+    "sweep_bar",
+]
 
 FORMATS = {".csv": "csv", ".parquet": "parquet"}
 #: Estimated bytes of one cell of the result table on disk (a float in
@@ -115,35 +127,41 @@ def _arrow_table(columns: list[str], kinds: dict[str, str], chunk: dict[str, Any
     return pa.Table.from_arrays(arrays, names=columns)
 
 
-class Progress:
-    """A one-line progress bar on stderr, shown only on a terminal."""
+#: The sweep's bar: done/total runs, rate and time left (tqdm's ``bar_format``).
+BAR_FORMAT = (
+    "{desc}: {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} runs [{elapsed}<{remaining}, {rate_fmt}]"
+)
 
-    def __init__(self, total: int, done: int, stream: IO[str] | None = None) -> None:
-        self.stream = stream if stream is not None else sys.stderr
-        self.enabled = bool(getattr(self.stream, "isatty", lambda: False)())
-        self.total, self.done, self.start_done = total, done, done
-        self.t0 = time.perf_counter()
 
-    def update(self, runs: int) -> None:
-        """Account for ``runs`` more finished runs and redraw."""
-        self.done += runs
-        if not self.enabled:
-            return
-        frac = self.done / self.total if self.total else 1.0
-        rate = (self.done - self.start_done) / max(time.perf_counter() - self.t0, 1e-9)
-        eta = (self.total - self.done) / rate if rate > 0 else math.inf
-        bar = "#" * int(30 * frac)
-        eta_text = f"{eta:6.0f} s" if math.isfinite(eta) else "     ?"
-        self.stream.write(
-            f"\rsweep [{bar:<30}] {self.done}/{self.total} runs, {rate:7.1f}/s, eta {eta_text}"
-        )
-        self.stream.flush()
+def sweep_bar(
+    total: int, done: int = 0, enabled: bool | None = None, file: IO[str] | None = None
+) -> Any:
+    """The sweep's progress bar (:func:`scanvib.io.progress.progress_bar`), kept when finished.
 
-    def close(self) -> None:
-        """End the bar's line."""
-        if self.enabled:
-            self.stream.write("\n")
-            self.stream.flush()
+    Parameters
+    ----------
+    total : int
+        Runs of the sweep.
+    done : int
+        Runs already finished (a resumed sweep).
+    enabled : bool or None
+        ``None``: drawn only if ``file`` is a terminal and ``CI`` is unset.
+    file : file, optional
+        Where it goes (default: standard error).
+
+    Examples
+    --------
+    >>> import io
+    >>> from scanvib.tuning.sweep import sweep_bar
+    >>> pipe = io.StringIO()
+    >>> with sweep_bar(10, 4, file=pipe) as bar:  # not a terminal: nothing drawn
+    ...     bar.update(6)
+    >>> pipe.getvalue()
+    ''
+    """
+    return progress_bar(
+        total, "sweep", enabled, "run", initial=done, file=file, leave=True, bar_format=BAR_FORMAT
+    )
 
 
 @dataclass(frozen=True)
@@ -392,7 +410,7 @@ class SweepRunner:
         self,
         executor: Executor | None = None,
         *,
-        progress: IO[str] | None = None,
+        progress: bool | None = None,
         on_chunk: Callable[[int], None] | None = None,
     ) -> SweepReport:
         """Compute the missing chunks and assemble ``out``.
@@ -401,8 +419,9 @@ class SweepRunner:
         ----------
         executor : callable, optional
             Runs the chunk tasks elsewhere (Dask); default: in-process, all cores.
-        progress : file, optional
-            Where the progress bar goes (default stderr; drawn only on a TTY).
+        progress : bool or None
+            The progress bar on standard error (:func:`sweep_bar`): ``None``
+            draws it on a terminal outside CI, ``True``/``False`` force it.
         on_chunk : callable, optional
             Called with each chunk index after its file is written (a test hook).
         """
@@ -412,7 +431,7 @@ class SweepRunner:
     def _run_locked(
         self,
         executor: Executor | None,
-        progress: IO[str] | None,
+        progress: bool | None,
         on_chunk: Callable[[int], None] | None,
     ) -> SweepReport:
         stored = self.check()
@@ -428,7 +447,7 @@ class SweepRunner:
         self.parts.mkdir(parents=True, exist_ok=True)
         done = self._done()
         pending = [k for k in range(self.n_chunks) if k not in done]
-        bar = Progress(self.n_runs, sum(self.chunk_rows(k) for k in done), progress)
+        bar = sweep_bar(self.n_runs, sum(self.chunk_rows(k) for k in done), progress)
         if executor is None:
 
             def executor(tasks):  # type: ignore[no-untyped-def]
@@ -464,7 +483,7 @@ def run_sweep(
     scheduler: str | None = None,
     workers: int | None = None,
     connect_timeout: float = 10.0,
-    progress: IO[str] | None = None,
+    progress: bool | None = None,
     on_chunk: Callable[[int], None] | None = None,
     user_keys: frozenset[str] = frozenset(),
 ) -> SweepReport:

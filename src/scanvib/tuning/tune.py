@@ -17,6 +17,9 @@ COBYLA (derivative-free: the dead zone makes the metrics non-smooth),
 started from the few best grid designs and from the paper's design. Every
 design the search touches is simulated, so the answer is the best design seen
 that meets every constraint as measured, never an extrapolation.
+
+:func:`tune` takes Python values and writes nothing; ``scanvib tune`` parses
+its flags (:mod:`scanvib.cli.parsing`) and writes the design TOML and report.
 """
 
 from __future__ import annotations
@@ -24,61 +27,52 @@ from __future__ import annotations
 import itertools
 import math
 import warnings
-from collections.abc import Sequence
-from dataclasses import dataclass, field
+from collections.abc import Mapping, Sequence
+from numbers import Real
 from typing import Any
 
 import numpy as np
 
 from scanvib.config.params import PRESETS, Config
 from scanvib.config.runs import normalize
-from scanvib.config.sources import apply, split_key, to_toml
+from scanvib.config.sources import apply, split_key
 from scanvib.errors import ConfigError, ParameterError
+from scanvib.io.progress import progress_bar
 from scanvib.sim.batch import simulate_many
 from scanvib.sim.budget import check_cost, check_run, run_cost
 from scanvib.sim.metrics import METRIC_NAMES
+from scanvib.tuning.spec import (
+    DEFAULT_BOUNDS,
+    STUDY_SETS,
+    TUNED,
+    Evaluation,
+    TuneResult,
+    TuneSpec,
+    design_toml,
+)
 
-TUNED = ("alpha", "beta", "T")
-#: Default search box: α in 1/s, β in 1/s, T in s.
-DEFAULT_BOUNDS = {"alpha": (0.0, 200.0), "beta": (5.0, 400.0), "T": (0.01, 1.0)}
+__all__ = [
+    "BYTES_PER_DESIGN",
+    "DEFAULT_BOUNDS",
+    "MIN_MAXITER",
+    "SECONDS_PER_POLE",
+    "STUDY_SETS",
+    "TUNED",
+    "Evaluation",
+    "Evaluator",
+    "TuneResult",
+    "TuneSpec",
+    "check_effort",
+    "check_limits",
+    "design_toml",
+    "plant_scenario",
+    "search",
+    "tune",
+    "tune_spec",
+]
+
 _LOG = {"alpha": False, "beta": True, "T": True}
-#: The config fields the search sets itself: the tuned gains. A user's α, β or T
-#: would have no effect (the search box is ``--alpha-range`` etc.).
-STUDY_SETS: frozenset[str] = frozenset(f"controller.{k}" for k in TUNED)
 _U, _SPEED, _RMS = (METRIC_NAMES.index(k) for k in ("u_max", "speed_error_final", "vib_rms"))
-
-
-@dataclass(frozen=True)
-class TuneSpec:
-    """What to search for.
-
-    Attributes
-    ----------
-    u_max, speed_error, pole_rate : float, optional
-        Limits on ``u_max``, on ``|speed_error_final|`` (m/s) and the minimal
-        decay rate of the dominant pole (1/s).
-    scenarios : tuple of dict
-        Plant perturbations ``{"plant": {key: value}}``; the nominal plant is
-        always included.
-    bounds : dict
-        Search box per tuned key (``alpha``, ``beta``, ``T``).
-    coarse : int
-        Grid points per key in the coarse sweep.
-    maxiter : int
-        Most COBYLA iterations of each refinement.
-    starts : int
-        Refinements from this many of the best grid designs (plus the paper's
-        design when it lies inside the search box).
-    """
-
-    u_max: float | None = None
-    speed_error: float | None = None
-    pole_rate: float | None = None
-    scenarios: tuple[dict[str, dict[str, Any]], ...] = ()
-    bounds: dict[str, tuple[float, float]] = field(default_factory=lambda: dict(DEFAULT_BOUNDS))
-    coarse: int = 5
-    maxiter: int = 60
-    starts: int = 3
 
 
 #: Pessimistic time of one pole computation (:func:`scanvib.analysis.stability.max_real_part`), s.
@@ -121,7 +115,7 @@ def check_effort(base: Config, spec: TuneSpec) -> None:
         f"coarse = {spec.coarse} ({grid} designs on {plants} plant(s))",
         nbytes=grid * plants * BYTES_PER_DESIGN + run_bytes,
         seconds=(grid + 1) * per_design,
-        allowed="a smaller coarse, shorter runs or fewer --perturb plants",
+        allowed="a smaller coarse, shorter runs or fewer plants in perturb",
     )
     check_cost(
         f"maxiter = {spec.maxiter} ({spec.starts + 1} refinements of up to {spec.maxiter} "
@@ -130,60 +124,6 @@ def check_effort(base: Config, spec: TuneSpec) -> None:
         seconds=(grid + 1 + refined) * per_design,
         allowed="a smaller maxiter, a smaller coarse or shorter runs",
     )
-
-
-@dataclass(frozen=True)
-class Evaluation:
-    """One design, simulated on every plant scenario (worst cases)."""
-
-    design: tuple[float, float, float]
-    vib_rms: float
-    u_max: float
-    speed_error: float
-    pole_real: float
-    violation: float
-    margins: tuple[float, ...] = ()
-
-    @property
-    def feasible(self) -> bool:
-        """True when every constraint holds (as measured)."""
-        return self.violation == 0.0
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready summary (units: 1/s, 1/s, s; m/s²; input units; m/s; 1/s)."""
-        return {
-            **dict(zip(TUNED, self.design, strict=True)),
-            "vib_rms": self.vib_rms,
-            "u_max": self.u_max,
-            "abs_speed_error_final": self.speed_error,
-            "dominant_pole_real": self.pole_real,
-            "feasible": self.feasible,
-            "violation": self.violation,
-        }
-
-
-def parse_perturbation(text: str, base: Config) -> dict[str, dict[str, Any]]:
-    """``plant.ks_ms=*0.8,plant.d=1.2`` → a plant scenario (``*f`` scales the base value)."""
-    out: dict[str, dict[str, Any]] = {}
-    for item in text.split(","):
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise ConfigError(
-                f"--perturb {text!r} is invalid; allowed: plant.KEY=VALUE|*FACTOR,..."
-            )
-        section, name = split_key(key.strip())
-        if section != "plant":
-            raise ConfigError(f"--perturb key {key.strip()} is not a plant key")
-        value = value.strip()
-        if value.startswith("*"):
-            try:
-                factor = float(value[1:])
-            except ValueError:
-                raise ConfigError(f"--perturb factor {value!r} is not a number") from None
-            value = getattr(base.plant, name) * factor
-        out.setdefault(section, {})[name] = normalize(f"plant.{name}", value)
-    apply(base, out)  # validates the combination
-    return out
 
 
 class Evaluator:
@@ -200,6 +140,7 @@ class Evaluator:
         self.base, self.spec = base, spec
         self.plants = [base] + [apply(base, s) for s in spec.scenarios]
         self.seen: dict[tuple[float, float, float], Evaluation] = {}
+        self.bar: Any = None  # a progress bar counting designs simulated (``update(n)``)
         if spec.pole_rate is not None:
             from scanvib.analysis.stability import max_real_part
 
@@ -231,6 +172,8 @@ class Evaluator:
                 rows = batch.metrics[i * k : (i + 1) * k]
                 broke = bool(np.any(np.isfinite(batch.diverged_at[i * k : (i + 1) * k])))
                 self.seen[d] = self._judge(d, rows, broke, configs[i * k : (i + 1) * k])
+            if self.bar is not None:
+                self.bar.update(len(new))
         return [self.seen[d] for d in designs]
 
     def _judge(
@@ -258,37 +201,18 @@ class Evaluator:
         return min(self.seen.values(), key=lambda e: (e.violation, e.vib_rms))
 
 
-@dataclass(frozen=True)
-class TuneResult:
-    """The chosen design, the paper's design under the same test, and the search effort."""
-
-    best: Evaluation
-    paper: Evaluation
-    config: Config
-    evaluations: int
-    coarse_evaluations: int
-    optimizer_message: str
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready report."""
-        return {
-            "chosen": self.best.to_dict(),
-            "paper_design": self.paper.to_dict(),
-            "designs_simulated": self.evaluations,
-            "coarse_designs": self.coarse_evaluations,
-            "optimizer": self.optimizer_message,
-        }
-
-
-def tune(base: Config, spec: TuneSpec) -> TuneResult:
-    """Search α, β and T (see the module docstring).
+def search(base: Config, spec: TuneSpec, progress: bool | None = None) -> TuneResult:
+    """Search α, β and T for a checked :class:`TuneSpec` (see :func:`tune`).
 
     Parameters
     ----------
     base : Config
         Everything but the tuned gains (plant, reference, time grid, window).
     spec : TuneSpec
-        Constraints, perturbations, search box and effort.
+        Constraints, perturbations, search box and effort (:func:`tune_spec`).
+    progress : bool or None
+        A bar of the designs simulated, on standard error
+        (:func:`scanvib.io.progress.progress_bar`; ``None``: on a terminal only).
 
     Returns
     -------
@@ -296,10 +220,19 @@ def tune(base: Config, spec: TuneSpec) -> TuneResult:
         Best feasible design (``best.feasible`` is False only if no design
         seen meets the constraints).
     """
-    from scipy.optimize import minimize
-
     ev = Evaluator(base, spec)
     check_effort(base, spec)
+    expected = 1 + max(2, spec.coarse) ** 3 + (spec.starts + 1) * spec.maxiter
+    with progress_bar(expected, "tune", progress, unit="design") as bar:
+        ev.bar = bar
+        return _search(ev, spec)
+
+
+def _search(ev: Evaluator, spec: TuneSpec) -> TuneResult:
+    """The coarse grid, then COBYLA from its best designs (the body of :func:`search`)."""
+    from scipy.optimize import minimize
+
+    base = ev.base
     c = PRESETS["paper"].controller
     paper = ev.evaluate([(c.alpha, c.beta, c.T)])[0]
     axis = np.linspace(0.0, 1.0, max(2, spec.coarse))
@@ -341,8 +274,9 @@ def tune(base: Config, spec: TuneSpec) -> TuneResult:
     best = ev.best()
     values = dict(zip(TUNED, best.design, strict=True))
     return TuneResult(
-        best, paper, base.with_values("controller", **values), len(ev.seen), n_coarse, message
-    )
+        best, paper, base.with_values("controller", **values), len(ev.seen), n_coarse, message,
+        spec,
+    )  # fmt: skip
 
 
 def _inside(bounds: dict[str, tuple[float, float]], design: tuple[float, ...]) -> bool:
@@ -358,83 +292,229 @@ def _unit(bounds: tuple[float, float], value: float, log: bool) -> float:
     return (value - lo) / (hi - lo)
 
 
-def parse_range(text: str, key: str) -> tuple[float, float]:
-    """``lo:hi`` → (lo, hi) for a search range."""
-    lo, sep, hi = text.partition(":")
-    try:
-        if not sep:
-            raise ValueError
-        return float(lo), float(hi)
-    except ValueError:
-        raise ConfigError(f"--{key}-range {text!r} is invalid; allowed: LO:HI") from None
+def _limit(name: str, value: Any) -> None:
+    if value is None:
+        return
+    if isinstance(value, bool) or not isinstance(value, Real):
+        raise ParameterError(f"{name} = {value!r} is invalid; allowed: a number > 0")
+    if not (math.isfinite(value) and value > 0):
+        raise ParameterError(f"{name} = {value!r} is out of range; allowed: a number > 0")
 
 
-def design_toml(result: TuneResult, spec: TuneSpec) -> str:
-    """The chosen configuration as TOML (``scanvib simulate --config`` reads it)."""
-    b, p = result.best, result.paper
-    lines = [
-        "# scanvib tune: the design with the lowest worst-case vib_rms meeting",
-        f"#   u_max <= {spec.u_max}, |speed_error_final| <= {spec.speed_error} m/s,",
-        f"#   dominant pole real part <= -{spec.pole_rate} 1/s"
-        f" (None = unconstrained), over {1 + len(spec.scenarios)} plant(s).",
-        f"# chosen: alpha = {b.design[0]:.6g}, beta = {b.design[1]:.6g}, T = {b.design[2]:.6g};"
-        f" vib_rms {b.vib_rms:.4g} m/s^2 (paper design: {p.vib_rms:.4g})",
-        "",
-    ]
-    return "\n".join(lines) + to_toml(result.config)
-
-
-def run_tune(
-    base: Config,
-    out: str,
+def check_limits(
     *,
     u_max: float | None = None,
     speed_error: float | None = None,
     pole_rate: float | None = None,
-    perturb: Sequence[str] = (),
-    ranges: dict[str, str | None] | None = None,
     coarse: int = 5,
     maxiter: int = 60,
-    report: str | None = None,
-) -> TuneResult:
-    """Validate the inputs, tune, and write the design TOML (and a JSON report).
+) -> None:
+    """Refuse a limit that is not a number > 0, a coarse grid below 2 or a bad maxiter.
 
     Raises
     ------
-    ConfigError
-        For bad limits or ranges, or when no design meets the constraints.
-    """
-    from scanvib.io.files import check_file_target, provenance, write_json, write_text
+    ParameterError
+        Naming the argument, e.g. ``u_max = -1.0 is out of range; allowed: a number > 0``.
 
-    for name, limit in (("u-max", u_max), ("speed-error", speed_error), ("pole-rate", pole_rate)):
-        if limit is not None and not (math.isfinite(limit) and limit > 0):
-            raise ConfigError(f"--{name} {limit!r} is out of range; allowed: a number > 0")
+    Examples
+    --------
+    >>> check_limits(u_max=0.6, coarse=3)
+    >>> check_limits(u_max=-1.0)
+    Traceback (most recent call last):
+    ...
+    scanvib.errors.ParameterError: u_max = -1.0 is out of range; allowed: a number > 0
+    """
+    for name, limit in (("u_max", u_max), ("speed_error", speed_error), ("pole_rate", pole_rate)):
+        _limit(name, limit)
+    if isinstance(coarse, bool) or not isinstance(coarse, int):
+        raise ParameterError(f"coarse = {coarse!r} is invalid; allowed: an integer >= 2")
     if coarse < 2:
-        raise ConfigError(f"coarse = {coarse} is out of range; allowed: >= 2 grid points a gain")
+        raise ParameterError(f"coarse = {coarse} is out of range; allowed: >= 2 grid points a gain")
+    if isinstance(maxiter, bool) or not isinstance(maxiter, int):
+        raise ParameterError(f"maxiter = {maxiter!r} is invalid; allowed: an integer")
     if not (maxiter == 0 or maxiter >= MIN_MAXITER):
-        raise ConfigError(
+        raise ParameterError(
             f"maxiter = {maxiter} is out of range; allowed: 0 (no refinement) or >= "
             f"{MIN_MAXITER} (COBYLA needs the number of gains + 2 evaluations)"
         )
+
+
+def plant_scenario(
+    base: Config, perturbation: Mapping[str, Any], index: int = 0
+) -> dict[str, dict[str, Any]]:
+    """A checked plant perturbation ``{"plant": {key: value}}`` on top of ``base``.
+
+    Parameters
+    ----------
+    base : Config
+        The nominal configuration.
+    perturbation : mapping
+        Plant values by ``"plant.key"`` (``{"plant.ks_ms": 2000.0}``) or nested
+        (``{"plant": {"ks_ms": 2000.0}}``), in the units of each field.
+    index : int
+        Its place in ``perturb``, for the messages.
+
+    Raises
+    ------
+    ConfigError, ParameterError
+        For a key that is not a plant key, or a value or combination the
+        plant refuses (naming the field).
+
+    Examples
+    --------
+    >>> plant_scenario(PRESETS["paper"], {"plant.ks_ms": 2000})
+    {'plant': {'ks_ms': 2000.0}}
+    """
+    if not isinstance(perturbation, Mapping):
+        raise ConfigError(
+            f"perturb[{index}] = {perturbation!r} is invalid; allowed: a mapping of plant keys "
+            "to values, e.g. {'plant.ks_ms': 2000.0}"
+        )
+    flat: dict[str, Any] = {}
+    for key, value in perturbation.items():
+        if key == "plant" and isinstance(value, Mapping):
+            flat.update({f"plant.{name}": v for name, v in value.items()})
+        else:
+            flat[str(key)] = value
+    values: dict[str, Any] = {}
+    for key, value in flat.items():
+        section, name = split_key(key)
+        if section != "plant":
+            raise ConfigError(f"perturb[{index}] key {key} is not a plant key; allowed: plant.KEY")
+        values[name] = normalize(key, value)
+    out = {"plant": values}
+    apply(base, out)  # validates the combination
+    return out
+
+
+def _bounds(ranges: Mapping[str, Any] | None) -> dict[str, tuple[float, float]]:
     bounds = dict(DEFAULT_BOUNDS)
-    for key, text in (ranges or {}).items():
-        if text:
-            bounds[key] = parse_range(text, key)
-    scenarios = tuple(parse_perturbation(p, base) for p in perturb)
+    allowed = ", ".join(f"controller.{k}" for k in TUNED)
+    for key, span in (ranges or {}).items():
+        if key not in STUDY_SETS:
+            raise ConfigError(f"ranges key {key!r} is invalid; allowed: {allowed}")
+        if span is None:
+            continue
+        try:
+            lo, hi = span
+            if not all(isinstance(v, Real) and not isinstance(v, bool) for v in (lo, hi)):
+                raise TypeError
+        except (TypeError, ValueError):
+            raise ConfigError(
+                f"ranges[{key!r}] = {span!r} is invalid; allowed: (lo, hi), two numbers"
+            ) from None
+        bounds[key.removeprefix("controller.")] = (float(lo), float(hi))
+    return bounds
+
+
+def tune_spec(
+    base: Config,
+    *,
+    u_max: float | None = None,
+    speed_error: float | None = None,
+    pole_rate: float | None = None,
+    perturb: Sequence[Mapping[str, Any]] = (),
+    ranges: Mapping[str, tuple[float, float] | None] | None = None,
+    coarse: int = 5,
+    maxiter: int = 60,
+) -> TuneSpec:
+    """Check every input of :func:`tune` and the search's effort; nothing is simulated.
+
+    The arguments are those of :func:`tune`.
+
+    Raises
+    ------
+    ConfigError, ParameterError
+        Naming the argument or field (``u_max``, ``ranges['controller.beta']``,
+        ``plant.ks_ms``, ``coarse``, ...).
+
+    Examples
+    --------
+    >>> spec = tune_spec(PRESETS["paper"], u_max=0.6, ranges={"controller.beta": (50, 300)})
+    >>> spec.bounds["beta"], spec.coarse
+    ((50.0, 300.0), 5)
+    """
+    check_limits(u_max=u_max, speed_error=speed_error, pole_rate=pole_rate, coarse=coarse,
+                 maxiter=maxiter)  # fmt: skip
+    bounds = _bounds(ranges)
+    if isinstance(perturb, Mapping | str):
+        raise ConfigError(
+            f"perturb = {perturb!r} is invalid; allowed: a sequence of plant perturbations "
+            "(mappings)"
+        )
+    scenarios = tuple(plant_scenario(base, p, i) for i, p in enumerate(perturb))
     spec = TuneSpec(u_max, speed_error, pole_rate, scenarios, bounds, coarse, maxiter)
     Evaluator(base, spec)  # checks the base and the ranges before the long part
     check_effort(base, spec)
-    check_file_target(out)
-    if report:
-        check_file_target(report)
-    result = tune(base, spec)
-    if not result.best.feasible:
-        raise ConfigError(
-            f"no design meets the constraints (least violation {result.best.violation:.3g} at "
-            f"alpha={result.best.design[0]:.4g}, beta={result.best.design[1]:.4g}, "
-            f"T={result.best.design[2]:.4g}); loosen a limit or widen the ranges"
-        )
-    write_text(out, design_toml(result, spec))
-    if report:
-        write_json(report, provenance(result.config, **result.to_dict()))
-    return result
+    return spec
+
+
+def tune(
+    base: Config,
+    *,
+    u_max: float | None = None,
+    speed_error: float | None = None,
+    pole_rate: float | None = None,
+    perturb: Sequence[Mapping[str, Any]] = (),
+    ranges: Mapping[str, tuple[float, float] | None] | None = None,
+    coarse: int = 5,
+    maxiter: int = 60,
+    progress: bool | None = None,
+) -> TuneResult:
+    """Search α, β and T for the least vibration under constraints; writes nothing.
+
+    Every input is checked, and the effort estimated, before any run
+    (:func:`tune_spec`); then the coarse grid and the COBYLA refinements run
+    (:func:`search`; see the module docstring).
+
+    Parameters
+    ----------
+    base : Config
+        Everything but the tuned gains (plant, reference, time grid, scan
+        window); ``controller.kind`` must be ``"paper"``.
+    u_max : float, optional
+        Limit on the worst-case ``u_max`` metric, in input units.
+    speed_error : float, optional
+        Limit on the worst-case ``|speed_error_final|``, in m/s.
+    pole_rate : float, optional
+        The dominant closed-loop pole must have a real part ≤ −``pole_rate`` (1/s).
+    perturb : sequence of mapping
+        Perturbed plants judged with the nominal one (worst case), each as
+        :func:`plant_scenario` takes it, e.g. ``[{"plant.ks_ms": 2000.0}]``.
+    ranges : mapping, optional
+        Search box per gain, ``{"controller.alpha": (lo, hi), ...}``
+        (1/s, 1/s, s); default :data:`DEFAULT_BOUNDS`. β and T are searched
+        on a log scale, so their ranges must be > 0.
+    coarse : int
+        Grid points per gain of the coarse sweep (≥ 2).
+    maxiter : int
+        Most COBYLA iterations per refinement (0: none, else ≥ :data:`MIN_MAXITER`).
+    progress : bool or None
+        A bar of the designs simulated, on standard error (``None``: on a terminal only).
+
+    Returns
+    -------
+    TuneResult
+        ``best.feasible`` is False when no design seen meets the constraints.
+
+    Raises
+    ------
+    ConfigError, ParameterError
+        For a bad input, naming it (never a command-line flag), or a search
+        over the machine's time or memory limits.
+
+    Examples
+    --------
+    >>> base = PRESETS["paper"].with_values("simulation", duration=0.5, dt=1e-3,
+    ...                                     window_start=0.2)
+    >>> result = tune(base, u_max=2.0, coarse=2, maxiter=0)
+    >>> result.evaluations, result.best.feasible
+    (9, True)
+    >>> tune(base, u_max=-1)
+    Traceback (most recent call last):
+    ...
+    scanvib.errors.ParameterError: u_max = -1 is out of range; allowed: a number > 0
+    """
+    spec = tune_spec(base, u_max=u_max, speed_error=speed_error, pole_rate=pole_rate,
+                     perturb=perturb, ranges=ranges, coarse=coarse, maxiter=maxiter)  # fmt: skip
+    return search(base, spec, progress)

@@ -1,0 +1,214 @@
+"""The text of command-line flags → the Python values the library takes.
+
+The library validates typed values and its errors name fields or arguments
+(``controller.sample_rate``, ``u_max``); the syntax of a flag's text
+(``START:STOP:COUNT[:log]``, ``LO:HI``, ``plant.KEY=*FACTOR``) is parsed here,
+and its messages name the flag where the text is at fault. :func:`with_flags`
+rewords a library error that names an argument the user set by a flag.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable
+from typing import Any
+
+import numpy as np
+
+from scanvib.analysis.maps import Grid, make_grid
+from scanvib.analysis.theorem1 import check_beta_range, check_weight
+from scanvib.config.params import Config
+from scanvib.config.runs import normalize
+from scanvib.config.sources import apply, split_key
+from scanvib.errors import ConfigError, ParameterError, ScanvibError
+from scanvib.identify.testplan import check_band
+
+__all__ = [
+    "TUNE_FLAGS",
+    "parse_band",
+    "parse_beta_range",
+    "parse_map_grid",
+    "parse_perturbation",
+    "parse_range",
+    "parse_sample_rate",
+    "parse_weight",
+    "with_flags",
+]
+
+#: Library wording → the flags of ``scanvib tune`` (see :func:`with_flags`).
+TUNE_FLAGS = (
+    ("u_max = ", "--u-max "),
+    ("speed_error = ", "--speed-error "),
+    ("pole_rate = ", "--pole-rate "),
+    ("fewer plants in perturb", "fewer --perturb plants"),
+)
+
+
+def with_flags(exc: ScanvibError, words: Iterable[tuple[str, str]]) -> ScanvibError:
+    """``exc`` with its message in the words of the command line (same class and attributes).
+
+    Each ``(library, flag)`` pair replaces its first occurrence; a pair whose
+    library text ends with ``" = "`` replaces it only at the start.
+
+    Examples
+    --------
+    >>> str(with_flags(ParameterError("u_max = -1.0 is out of range"), TUNE_FLAGS))
+    '--u-max -1.0 is out of range'
+    """
+    text = str(exc)
+    for library, flag in words:
+        if library.endswith(" = "):
+            if text.startswith(library):
+                text = flag + text.removeprefix(library)
+        else:
+            text = text.replace(library, flag, 1)
+    exc.args = (text, *exc.args[1:])
+    return exc
+
+
+def parse_map_grid(name: str, text: str) -> Grid:
+    """``start:stop:count`` or ``start:stop:count:log`` → a stability-map axis.
+
+    The values are checked by :func:`scanvib.analysis.maps.make_grid`.
+
+    Examples
+    --------
+    >>> parse_map_grid("T", "0.01:1:3:log").values
+    array([0.01, 0.1 , 1.  ])
+    """
+    parts = str(text).split(":")
+    log = len(parts) == 4 and parts[3].strip().lower() == "log"
+    if len(parts) not in (3, 4) or (len(parts) == 4 and not log):
+        raise ParameterError(
+            f"{name} grid {text!r} is invalid; allowed: start:stop:count or start:stop:count:log"
+        )
+    return make_grid(name, parts[0].strip(), parts[1].strip(), parts[2].strip(), log)
+
+
+def parse_beta_range(text: str) -> tuple[float, float]:
+    """``start:stop`` (1/s) → the β search range of Theorem 1 (checked).
+
+    Examples
+    --------
+    >>> parse_beta_range("1:1e4")
+    (1.0, 10000.0)
+    """
+    parts = str(text).split(":")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        lo, hi = float(parts[0]), float(parts[1])
+    except ValueError:
+        raise ParameterError(
+            f"theorem1 beta range {text!r} is invalid; allowed: start:stop with 0 < start < stop"
+        ) from None
+    return check_beta_range((lo, hi))
+
+
+def parse_weight(text: str, n: int, name: str) -> np.ndarray:
+    """One number q (q·I) or ``n`` comma-separated diagonal entries → a Lyapunov weight.
+
+    Examples
+    --------
+    >>> parse_weight("1,2", 2, "Q_beta")
+    array([[1., 0.],
+           [0., 2.]])
+    """
+    try:
+        values = [float(v) for v in str(text).split(",")]
+    except ValueError:
+        values = []
+    if len(values) not in (1, n):
+        raise ParameterError(
+            f"{name} = {text!r} is invalid; allowed: one positive number or {n} "
+            "comma-separated positive numbers (the diagonal)"
+        )
+    Q = values[0] * np.eye(n) if len(values) == 1 else np.diag(values)
+    return check_weight(Q, n, name)
+
+
+def parse_band(text: str) -> tuple[float, float]:
+    """``"f1:f2"`` (Hz) → (f1, f2), checked by :func:`scanvib.identify.testplan.check_band`.
+
+    Examples
+    --------
+    >>> parse_band("1.5:40")
+    (1.5, 40.0)
+    """
+    parts = text.split(":")
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        band = float(parts[0]), float(parts[1])
+    except ValueError:
+        raise ParameterError(f"testplan band {text!r} is invalid; allowed: F1:F2 in Hz") from None
+    return check_band(band)
+
+
+def parse_sample_rate(text: str) -> float:
+    """The text of ``--sample-rate`` → a sample rate in Hz (finite, > 0).
+
+    Examples
+    --------
+    >>> parse_sample_rate("1e3")
+    1000.0
+    """
+    try:
+        rate = float(text)
+    except (TypeError, ValueError):
+        raise ParameterError(
+            f"controller.sample_rate = {text!r} is invalid; allowed: a number > 0 Hz"
+        ) from None
+    if not (math.isfinite(rate) and rate > 0.0):
+        raise ParameterError(
+            f"controller.sample_rate = {text!r} is out of range; allowed: finite > 0 Hz"
+        )
+    return rate
+
+
+def parse_range(text: str, key: str) -> tuple[float, float]:
+    """``lo:hi`` → (lo, hi), the search range of ``--KEY-range`` (checked by the search).
+
+    Examples
+    --------
+    >>> parse_range("5:300", "beta")
+    (5.0, 300.0)
+    """
+    lo, sep, hi = text.partition(":")
+    try:
+        if not sep:
+            raise ValueError
+        return float(lo), float(hi)
+    except ValueError:
+        raise ConfigError(f"--{key}-range {text!r} is invalid; allowed: LO:HI") from None
+
+
+def parse_perturbation(text: str, base: Config) -> dict[str, dict[str, Any]]:
+    """``plant.ks_ms=*0.8,plant.d=1.2`` → a plant scenario (``*f`` scales the base value).
+
+    Examples
+    --------
+    >>> from scanvib.config.params import PRESETS
+    >>> parse_perturbation("plant.ct_mt=*2", PRESETS["paper"])
+    {'plant': {'ct_mt': 1.1}}
+    """
+    out: dict[str, dict[str, Any]] = {}
+    for item in text.split(","):
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise ConfigError(
+                f"--perturb {text!r} is invalid; allowed: plant.KEY=VALUE|*FACTOR,..."
+            )
+        section, name = split_key(key.strip())
+        if section != "plant":
+            raise ConfigError(f"--perturb key {key.strip()} is not a plant key")
+        value = value.strip()
+        if value.startswith("*"):
+            try:
+                factor = float(value[1:])
+            except ValueError:
+                raise ConfigError(f"--perturb factor {value!r} is not a number") from None
+            value = getattr(base.plant, name) * factor
+        out.setdefault(section, {})[name] = normalize(f"plant.{name}", value)
+    apply(base, out)  # validates the combination
+    return out
