@@ -7,7 +7,10 @@ import os
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
+
+import pytest
 
 from scanvib import kernel_cache
 
@@ -89,3 +92,73 @@ def test_the_key_covers_every_module_and_its_path(tmp_path: Path) -> None:
     assert edited != first
     (root / "sim" / "a.py").rename(root / "a.py")  # same bytes, another room
     assert kernel_cache.source_digest(root) != edited
+
+
+DAY = 86400.0
+NOW = 2_000_000_000.0  # a fixed "now" (2033), s since the epoch
+
+
+def _folder(root: Path, key: int, age_days: float, file_age_days: float | None = None,
+            now: float = NOW) -> Path:  # fmt: skip
+    """A cache folder named as cache_folder names them, last changed ``age_days`` ago."""
+    path = root / f"numba0.68.1-0.1.0-{key:016x}"
+    (path / "sim").mkdir(parents=True)
+    index = path / "sim" / "simulate.kernel-10.py311.nbi"
+    index.write_bytes(b"x")
+    stamp = now - age_days * DAY
+    inner = stamp if file_age_days is None else now - file_age_days * DAY
+    os.utime(index, (inner, inner))
+    for p in (path / "sim", path):
+        os.utime(p, (stamp, stamp))
+    return path
+
+
+def test_stale_cache_folders_of_other_keys_are_pruned_but_the_newest_kept(tmp_path: Path) -> None:
+    root = tmp_path / "scanvib"
+    current = _folder(root, 0, 100.0)  # the folder in use: never removed, whatever its age
+    ages = {1: 1.0, 2: 2.0, 3: 8.0, 4: 9.0, 5: 10.0, 6: 30.0}
+    folders = {k: _folder(root, k, age) for k, age in ages.items()}
+    touched = _folder(root, 7, 50.0, file_age_days=0.5)  # a kernel saved 12 h ago: recent
+    # Not ours: other names, a file, and a link to a folder elsewhere (its target is kept).
+    (root / "notes").mkdir()
+    (root / "numba0.68.1-0.1.0-xyz").mkdir()
+    (root / "numba0.68.1-0.1.0-00000000000000aa.txt").write_text("keep")
+    elsewhere = _folder(tmp_path / "elsewhere", 9, 365.0)
+    (root / "numba0.68.1-0.1.0-00000000000000bb").symlink_to(elsewhere)
+    for p in (root / "notes", root / "numba0.68.1-0.1.0-xyz"):
+        os.utime(p, (NOW - 365 * DAY, NOW - 365 * DAY))
+    removed = kernel_cache.prune_cache_folders(current, now=NOW)
+    # Newest other keys: touched (0.5 d), 1 d and 2 d, kept whatever their age; of the rest
+    # (8, 9, 10 and 30 d) those unchanged for more than 7 days go: all of them.
+    assert sorted(removed) == sorted(folders[k] for k in (3, 4, 5, 6))
+    left = sorted(p.name for p in root.iterdir())
+    assert left == sorted([current.name, folders[1].name, folders[2].name, touched.name, "notes",
+                           "numba0.68.1-0.1.0-xyz", "numba0.68.1-0.1.0-00000000000000aa.txt",
+                           "numba0.68.1-0.1.0-00000000000000bb"])  # fmt: skip
+    assert (elsewhere / "sim").is_dir()
+    # Without the newest-3 rule: young folders stay; 6.2 days later 1 d and 2 d are stale
+    # (7.2 and 8.2 days), touched is not (6.7 days since its kernel was saved).
+    assert kernel_cache.prune_cache_folders(current, now=NOW, keep_newest=0) == []
+    later = kernel_cache.prune_cache_folders(current, now=NOW + 6.2 * DAY, keep_newest=0)
+    assert sorted(later) == sorted([folders[1], folders[2]]) and touched.exists()
+
+
+def test_a_new_key_prunes_the_stale_folders(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    locator = kernel_cache.SourceKeyedLocator
+    monkeypatch.setattr(locator, "folder", locator.folder)  # restored after the test
+    root, now = tmp_path / "scanvib", time.time()
+    stale = [_folder(root, k, 10.0 * k, now=now) for k in (1, 2, 3, 4)]  # 10 … 40 days
+    folder = kernel_cache.use_source_keyed_numba_cache()
+    assert folder.parent == root and locator.folder == folder and not folder.exists()
+    assert [p.exists() for p in stale] == [True, True, True, False]  # the newest 3 stay
+    # An existing folder is no new key: nothing is pruned, however stale the others.
+    folder.mkdir()
+    oldest = _folder(root, 5, 50.0, now=now)
+    kernel_cache.use_source_keyed_numba_cache()
+    assert oldest.exists() and all(p.exists() for p in stale[:3])
+    folder.rmdir()
+    kernel_cache.use_source_keyed_numba_cache()  # new again: the one beyond the newest 3 goes
+    assert not oldest.exists() and all(p.exists() for p in stale[:3])

@@ -16,13 +16,23 @@ alone). The folder is ``<base>/scanvib/numba-<version>-<hash>/<room>``, with
 ``<base>`` an explicit ``NUMBA_CACHE_DIR`` if there is one, else
 ``$XDG_CACHE_HOME`` or ``~/.cache``; ``<room>`` (``sim``, ``model``, …) keeps
 modules of the same name in different rooms apart.
+
+Every edit of the source makes a new folder, so the old ones are pruned when
+a new one is started (:func:`prune_cache_folders`): a folder of another key
+goes once nothing in it has changed for :data:`MAX_AGE_DAYS` days, except
+the :data:`KEEP_NEWEST` most recent ones, which stay whatever their age (a
+second checkout or an older version used now and then keeps its kernels).
+Only folders named as :func:`cache_folder` names them are ever removed.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
+import re
+import shutil
 import sys
+import time
 from pathlib import Path
 from types import FunctionType
 from typing import Any
@@ -33,9 +43,12 @@ from scanvib.version import __version__
 
 __all__ = [
     "BUILD_SWITCHES",
+    "KEEP_NEWEST",
+    "MAX_AGE_DAYS",
     "PACKAGE_ROOT",
     "SourceKeyedLocator",
     "cache_folder",
+    "prune_cache_folders",
     "source_digest",
     "use_source_keyed_numba_cache",
 ]
@@ -44,6 +57,12 @@ __all__ = [
 PACKAGE_ROOT = Path(__file__).resolve().parent
 #: Environment variables that change what the kernels compile to (part of the key).
 BUILD_SWITCHES = ("SCANVIB_NO_BORROW",)
+#: A cache folder of another key is removed once unchanged for this many days...
+MAX_AGE_DAYS = 7.0
+#: ... unless it is one of this many most recently changed ones.
+KEEP_NEWEST = 3
+#: The names :func:`cache_folder` gives (numba version, scanvib version, 16 hex digits).
+_FOLDER_NAME = re.compile(r"numba[^-/]+-[^-/]+-[0-9a-f]{16}")
 
 
 def source_digest(root: Path = PACKAGE_ROOT) -> str:
@@ -83,6 +102,79 @@ def cache_folder(digest: str | None = None) -> Path:
     )  # fmt: skip
     key = source_digest() if digest is None else digest
     return base / "scanvib" / f"numba{numba.__version__}-{__version__}-{key}"
+
+
+def _last_change(folder: Path) -> float:
+    """The newest modification time (s since the epoch) of ``folder`` and everything in it."""
+    newest = folder.lstat().st_mtime
+    for root, dirs, files in os.walk(folder):
+        for name in (*dirs, *files):
+            try:
+                newest = max(newest, os.lstat(os.path.join(root, name)).st_mtime)
+            except OSError:  # removed meanwhile
+                continue
+    return newest
+
+
+def prune_cache_folders(
+    current: Path,
+    now: float | None = None,
+    max_age_days: float = MAX_AGE_DAYS,
+    keep_newest: int = KEEP_NEWEST,
+) -> list[Path]:
+    """Remove the stale cache folders beside ``current`` (see the module docstring).
+
+    Parameters
+    ----------
+    current : Path
+        The folder in use (:func:`cache_folder`); never removed.
+    now : float, optional
+        The time to measure ages from, s since the epoch (default: now).
+    max_age_days : float
+        A folder unchanged for longer than this many days is stale.
+    keep_newest : int
+        The most recently changed folders of other keys kept whatever their age.
+
+    Returns
+    -------
+    list of Path
+        The folders removed. Errors (a folder removed meanwhile, no permission)
+        are ignored: pruning never stops a run.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> root = Path(tempfile.mkdtemp())
+    >>> old = root / "numba0.1-0.1-0123456789abcdef"
+    >>> old.mkdir()
+    >>> os.utime(old, (0.0, 0.0))  # last changed in 1970
+    >>> prune_cache_folders(root / "numba0.1-0.1-fedcba9876543210", keep_newest=0) == [old]
+    True
+    >>> shutil.rmtree(root)
+    """
+    now = time.time() if now is None else now
+    try:
+        candidates = [
+            p for p in current.parent.iterdir()
+            if p != current and _FOLDER_NAME.fullmatch(p.name) and p.is_dir()
+            and not p.is_symlink()
+        ]  # fmt: skip
+    except OSError:
+        return []
+    aged = []
+    for path in candidates:
+        try:
+            aged.append((_last_change(path), path))
+        except OSError:
+            continue
+    aged.sort(reverse=True)
+    removed = []
+    for changed, path in aged[max(keep_newest, 0) :]:
+        if now - changed > max_age_days * 86400.0:
+            shutil.rmtree(path, ignore_errors=True)
+            if not path.exists():
+                removed.append(path)
+    return removed
 
 
 def _cache_impl() -> Any:
@@ -146,7 +238,8 @@ def _in_package(py_file: str) -> bool:
 def use_source_keyed_numba_cache() -> Path:
     """Cache scanvib's kernels in the source-keyed folder; other numba users are unaffected.
 
-    Idempotent. Returns the folder.
+    Idempotent. Returns the folder. Starting a new folder prunes the stale ones
+    (:func:`prune_cache_folders`).
 
     Examples
     --------
@@ -157,6 +250,8 @@ def use_source_keyed_numba_cache() -> Path:
     folder = cache_folder()
     if getattr(sys, "frozen", False):  # pragma: no cover - a frozen executable has no source
         return folder
+    if not folder.exists():  # a new key: the time to remove stale ones
+        prune_cache_folders(folder)
     SourceKeyedLocator.folder = folder
     locators = _cache_impl()._locator_classes
     if SourceKeyedLocator not in locators:

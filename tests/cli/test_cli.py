@@ -18,6 +18,19 @@ from scanvib.model.loop import COLUMNS
 HEADER = "t,drive_pos,drive_vel,drive_acc,rel_pos,rel_vel,rel_acc,u,ref_vel,ref_acc,err_vel,err_acc"
 
 
+def test_each_command_help_states_its_real_default_preset(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    # The commands of Section 5, the Monte Carlo and the C export describe the MEMS rig.
+    mems = {"experiment", "robustness", "export-c"}
+    for name in ("config", "simulate", "analyze", "tune", "replay", *sorted(mems)):
+        code, out, _ = run(capsys, name, "--help")
+        expected = "mems" if name in mems else "paper"
+        assert code == 0 and f"named preset (default: {expected})" in " ".join(out.split()), name
+    # Without --preset, config prints the paper's continuous controller (f_s = 0), not mems' 1 kHz.
+    assert tomllib.loads(run(capsys, "config")[1])["controller"]["sample_rate"] == 0.0
+
+
 def test_config_prints_the_full_toml(capsys: pytest.CaptureFixture[str]) -> None:
     code, out, _ = run(capsys, "config", "--preset", "paper", "--beta", "10")
     assert code == 0

@@ -63,10 +63,11 @@ def test_product_table_validates_only_the_rows_asked_for() -> None:
 
 
 def test_sweep_is_a_run_table_of_its_grid() -> None:
-    from scanvib.tuning.grid import Sweep
+    from scanvib.tuning.grid import Axis, Sweep
 
     base = PRESETS["paper"].with_values("simulation", duration=0.3, dt=1e-3, window_start=0.1)
-    sweep = Sweep.from_grid(base, ["controller.beta=10:30:3", "controller.alpha=0,60"])
+    axes = [Axis.linspace("controller.beta", 10, 30, 3), Axis.listing("controller.alpha", [0, 60])]
+    sweep = Sweep.from_grid(base, axes)
     assert isinstance(sweep.table, RunTable) and len(sweep) == len(sweep.table) == 6
     expected = list(itertools.product([10.0, 20.0, 30.0], [0.0, 60.0]))
     cols = sweep.columns(0, 6)

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from scanvib.config.params import PRESETS
 from scanvib.discrete.controller import Controller, controller_step, new_state
 from scanvib.discrete.sampled import design
+from scanvib.errors import ParameterError
 
 
 def test_a_reading_repeated_stuck_times_starts_the_fallback() -> None:
@@ -59,3 +61,49 @@ def test_reset_clears_the_monitor_and_keeps_the_offsets() -> None:
     steps = [(1e-3 * k, 0.5, 0.4, 0.05) for k in range(30)]
     assert [ctrl.step(*m) for m in steps] == [fresh.step(*m) for m in steps]
     assert ctrl.state.tobytes() == fresh.state.tobytes()
+
+
+def test_run_and_trace_are_step_by_step_bit_for_bit() -> None:
+    d = design(PRESETS["mems"], 1000.0, spike=10.0, stuck=25, u_max=0.5, rate_max=200.0)
+    rng = np.random.default_rng(5)
+    m = np.column_stack([1e-3 * np.arange(300), rng.normal(scale=0.2, size=(300, 2)),
+                         np.full(300, 0.05)])  # fmt: skip
+    m[50:60, 1] = np.nan  # a dropout: the fallback acts
+    m[120, 3] = np.nan  # a lost command holds the last one
+    by_step, whole = Controller(d), Controller(d)
+    for c in (by_step, whole):
+        c.calibrate([0.01, 0.03], [-0.02, 0.0])
+    states, us, faults = [], [], []
+    for row in m:
+        states.append(by_step.state.copy())
+        us.append(by_step.step(*row))
+        faults.append(by_step.fault)
+    head = whole.trace(m[:200])
+    tail = whole.run(m[200:])  # a second call carries the state, the monitor and u on
+    assert np.concatenate([head.u, tail]).tobytes() == np.array(us).tobytes()
+    assert head.c.tobytes() == np.array(states[:200]).tobytes()
+    assert head.fault.tolist() == faults[:200] and any(faults)
+    assert whole.state.tobytes() == by_step.state.tobytes() and whole.u == by_step.u
+    assert whole.fault == by_step.fault
+    assert whole.run(np.zeros((0, 4))).shape == (0,)
+
+
+def test_run_refuses_readings_of_the_wrong_shape() -> None:
+    ctrl = Controller(design(PRESETS["mems"], 1000.0))
+    with pytest.raises(ParameterError, match=r"m has shape \(3,\); allowed: \(n, 4\)"):
+        ctrl.run(np.zeros(3))
+
+
+def test_a_copied_or_pickled_controller_steps_on_from_the_same_state() -> None:
+    import copy
+    import pickle
+
+    ctrl = Controller(design(PRESETS["mems"], 1000.0, spike=10.0, stuck=25))
+    for k in range(20):
+        ctrl.step(1e-3 * k, 0.1, -0.1, 0.05)
+    twins = [pickle.loads(pickle.dumps(ctrl)), copy.deepcopy(ctrl)]
+    steps = [(1e-3 * k, 0.2, 0.1, 0.05) for k in range(20, 40)]
+    expected = [ctrl.step(*m) for m in steps]
+    for twin in twins:
+        assert [twin.step(*m) for m in steps] == expected
+        assert twin.state.tobytes() == ctrl.state.tobytes() and twin.state is not ctrl.state

@@ -73,7 +73,10 @@ def test_rk4_converges_with_order_four(paper: Config) -> None:
     t_end = 1.0
     xs_exact = exact(config, np.array([t_end]))[0]
     errors = []
-    steps = [4e-3, 2e-3, 1e-3, 5e-4]
+    # Steps that divide t_end exactly, the largest just inside RK4's stability limit (7.56 ms
+    # for this loop), the finest 7.8e-4 s: its error (7e-18 m) stays well above the rounding
+    # floor of the run (about 1e-18 m here, where 5e-4 s reached it and read as order 3.5).
+    steps = [6.25e-3, 3.125e-3, 1.5625e-3, 7.8125e-4]
     for dt in steps:
         c = config.with_values(
             "simulation", duration=t_end, dt=dt, save_every=10_000, window_start=0.0

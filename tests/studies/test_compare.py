@@ -298,6 +298,7 @@ def test_oversized_comparison_is_refused_before_any_run(
         raise AssertionError("a cell ran before the size check")
 
     monkeypatch.setattr(compare_module, "run_design", refuse)
+    monkeypatch.setattr(compare_module, "simulate_many", refuse)
     out = tmp_path / "c"
     code, _, err = run(capsys, "compare", *flags, "--out", str(out))
     assert code == 2
@@ -317,3 +318,35 @@ def test_comparison_cost_is_the_sum_of_its_cells(monkeypatch: pytest.MonkeyPatch
     monkeypatch.setenv("SCANVIB_TIME_LIMIT", str(0.98 * seconds))
     with pytest.raises(ParameterError, match="the comparison"):
         check_cost_of(chosen, list(METHODS))
+
+
+# --- issue 13: each scenario's cells in one batch ---------------------------------------------
+
+
+def _nan(value: float | None) -> bool:
+    return value is not None and math.isnan(value)
+
+
+@pytest.mark.parametrize("bound", [None, 0.01])
+def test_batched_cells_equal_single_runs(bound: float | None) -> None:
+    """run_cells (simulate_many with designs and shapers) equals run_cell cell by cell,
+    also for runs that diverge (bound: x_t passes 1 cm well inside the run)."""
+    from scanvib.studies.compare import run_cells
+
+    base = short_base()
+    if bound is not None:
+        base = base.with_values("simulation", divergence_bound=bound)
+    by_name = {s.name: s for s in scenarios(base)}
+    cells = [build_cell(by_name["mems"], m) for m in ("paper", "pi_zvd", "pi_ei", "passive_slow")]
+    cells.append(build_cell(by_name["raster"], "pi_notch"))
+    batched = run_cells(cells, threads=2)
+    for cell, got in zip(cells, batched, strict=True):
+        want = run_cell(cell)
+        assert got.status == want.status and got.ok == want.ok == (bound is None)
+        assert got.metrics.keys() == want.metrics.keys()
+        for key, value in want.metrics.items():
+            same = got.metrics[key] == value or (_nan(got.metrics[key]) and _nan(value))
+            assert same, (cell.method, key, got.metrics[key], value)
+        if want.ok:
+            np.testing.assert_array_equal(got.result.data, want.result.data)
+            assert got.result.config == cell.config

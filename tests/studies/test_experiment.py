@@ -19,6 +19,7 @@ from scanvib.cli import build_parser
 from scanvib.cli.common import config_from_args
 from scanvib.config.sources import build
 from scanvib.rig.surface import disturbance_table
+from scanvib.sim.metrics import METRIC_NAMES, compute_metrics
 from scanvib.studies.experiment import (
     EXPERIMENT_DEFAULTS,
     PAIRS,
@@ -230,6 +231,7 @@ def test_oversized_experiment_is_refused_before_any_run(
         raise AssertionError("a run started before the size check")
 
     monkeypatch.setattr(experiment_module, "simulate", refuse)
+    monkeypatch.setattr(experiment_module, "simulate_many", refuse)
     out = tmp_path / "never"
     code, stdout, err = run(capsys, "experiment", "--out", str(out), *flags)
     assert code == 2 and stdout == ""
@@ -256,22 +258,55 @@ def test_progress_bar_counts_the_runs_and_the_seed_spread(
     monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     import scanvib.studies.experiment as study_module
+    from scanvib.model.loop import COLUMNS
+    from scanvib.sim.batch import BatchResult
 
     base = build("mems", None, SHORT, [], EXPERIMENT_DEFAULTS)
     runs = study_module.experiment_runs(base)
-    monkeypatch.setattr(study_module, "simulate", lambda c: c)
-    monkeypatch.setattr(study_module, "compute_metrics", lambda r: {"vib_rms": 1.0})
-    monkeypatch.setattr(study_module, "extra_metrics", lambda r: {})
     spread_runs: list[object] = []
-    monkeypatch.setattr(study_module, "_vib_rms", lambda c: spread_runs.append(c) or 1.0)
+
+    def fake(configs, keep_trajectories=False):  # type: ignore[no-untyped-def]
+        n = len(configs)  # nothing is simulated: every metric 1, one row of zeros
+        if not keep_trajectories:
+            spread_runs.extend(configs)
+        rows = [np.zeros((1, len(COLUMNS)))] * n if keep_trajectories else None
+        return BatchResult(np.ones((n, len(METRIC_NAMES))), np.full(n, math.nan), rows)
+
+    monkeypatch.setattr(study_module, "simulate_many", fake)
+    monkeypatch.setattr(study_module, "extra_metrics", lambda r: {})
+    monkeypatch.setattr(study_module, "PLATES_PER_CHUNK", 1)
     run_experiment(base, seeds=3)
     assert capsys.readouterr().err == ""  # auto: not a terminal
     run_experiment(base, seeds=3, progress=True)
     total = len(runs) + 3 * 2  # three runs on each of the two further plates
     err = capsys.readouterr().err
     assert f"experiment:   0%|          | 0/{total}" in err
-    assert all(f", {r.name}]" in err for r in runs) and "(plate 3 of 3)]" in err
+    assert f", {len(runs)} main runs]" in err and "plates 3–3 of 3]" in err
     said: list[str] = []
     run_experiment(base, seeds=3, progress=said.append)
-    assert said == [r.name for r in runs] + ["seed spread (3 plates)"]
+    assert said == [f"{len(runs)} main runs"] + [
+        f"seed spread: plates {k}–{k} of 3" for k in (2, 3)
+    ]
     assert len(spread_runs) == 3 * 6
+
+
+# --- issue 13: the runs go through the batch kernel ---------------------------------------
+
+
+def test_batch_runs_equal_single_runs(exp) -> None:  # type: ignore[no-untyped-def]
+    """The main runs and the seed spread (simulate_many) equal simulate() + compute_metrics."""
+    from scanvib.sim.simulate import simulate
+    from scanvib.studies.experiment import experiment_runs, extra_metrics
+
+    for name in ("controlled", "passive_flat"):
+        run_ = next(r for r in exp.runs if r.name == name)
+        single = simulate(run_.config)
+        np.testing.assert_array_equal(exp.results[name].data, single.data)
+        expected = compute_metrics(single) | extra_metrics(single)
+        assert {k: exp.metrics[name][k] for k in expected} == expected
+    plate = exp.base.with_values("surface", seed=exp.base.surface.seed + 1)
+    plate = plate.with_values("sensors", seed=exp.base.sensors.seed + 1)
+    row = exp.seeds[1]
+    for key, run_ in zip(("vib_controlled", "vib_passive", "vib_controlled_ideal"),
+                         experiment_runs(plate)[:3], strict=True):  # fmt: skip
+        assert row[key] == compute_metrics(simulate(run_.config))["vib_rms"], key

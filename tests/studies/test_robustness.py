@@ -25,10 +25,15 @@ from scanvib.studies.robustness import (
     COLUMNS,
     RATIOS,
     ROBUSTNESS_DEFAULTS,
+    WindowCounts,
     classify,
+    draw,
+    head_rms,
+    run_draws,
     run_one,
     run_robustness,
     simulate_mismatched,
+    window_counts,
 )
 
 SHORT = {"simulation": {"duration": 1.5, "window_start": 0.5}}
@@ -58,9 +63,15 @@ def test_same_seed_same_table_and_other_seed_differs(base, study) -> None:  # ty
     assert not np.array_equal(other.column("vib_rms"), study.column("vib_rms"))
 
 
-def test_table_does_not_depend_on_the_number_of_processes(base, study) -> None:  # type: ignore[no-untyped-def]
-    pooled = run_robustness(base, runs=8, spread=0.3, seed=3, workers=2)
-    np.testing.assert_array_equal(pooled.table, study.table)
+def test_table_does_not_depend_on_the_number_of_threads_or_chunks(  # type: ignore[no-untyped-def]
+    base, study, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import scanvib.studies.robustness as rob
+
+    threaded = run_robustness(base, runs=8, spread=0.3, seed=3, workers=2)
+    np.testing.assert_array_equal(threaded.table, study.table)
+    monkeypatch.setattr(rob, "CHUNK_PER_THREAD", 3)  # chunks of 3, 3 and 2 runs
+    np.testing.assert_array_equal(run_robustness(base, 8, 0.3, 3, 1).table, study.table)
 
 
 def test_perturbed_parameters_stay_within_the_spread(base, study) -> None:  # type: ignore[no-untyped-def]
@@ -106,7 +117,7 @@ def test_fraction_stable_matches_a_recount_of_the_table(  # type: ignore[no-unty
     col = study.column
     nominal_vib = study.nominal["vib_rms"]
     np.testing.assert_allclose(col("level"), col("vib_rms") / nominal_vib, rtol=1e-14)
-    growth = col("vib_rms_second_half") / col("vib_rms_first_half")
+    growth = col("vib_rms_tail") / col("vib_rms_head")
     np.testing.assert_allclose(col("growth"), growth, rtol=1e-14)
     count = 0
     for i in range(len(study.table)):
@@ -114,7 +125,7 @@ def test_fraction_stable_matches_a_recount_of_the_table(  # type: ignore[no-unty
             math.isfinite(col("diverged_at")[i])
             or not math.isfinite(col("vib_rms")[i])
             or col("vib_rms")[i] > level_limit * nominal_vib
-            or (growth[i] > growth_limit and col("vib_rms_second_half")[i] > nominal_vib)
+            or (growth[i] > growth_limit and col("vib_rms_tail")[i] > nominal_vib)
         )
         count += not unstable
         assert col("stable")[i] == (0.0 if unstable else 1.0)
@@ -220,13 +231,16 @@ def test_sensor_seed_of_each_run_is_drawn_not_the_users(
     import scanvib.studies.robustness as rob
 
     assert frozenset({"sensors.seed"}) == rob.STUDY_SETS
+    from scanvib.sim.batch import BatchResult
+
     seen: list[int] = []
 
-    def record(nominal, plant):  # type: ignore[no-untyped-def]
-        seen.append(nominal.sensors.seed)
-        return None, 1.0  # "diverged at 1 s": nothing is simulated
+    def record(configs, designs, threads):  # type: ignore[no-untyped-def]
+        seen.extend(c.sensors.seed for c in configs)
+        n = len(configs)  # "diverged at 1 s": nothing is simulated
+        return BatchResult(np.full((n, len(METRIC_NAMES)), math.nan), np.ones(n))
 
-    monkeypatch.setattr(rob, "simulate_mismatched", record)
+    monkeypatch.setattr(rob, "simulate_many", record)
     for user_seed in (0, 12345):
         rob.run_robustness(base.with_values("sensors", seed=user_seed), runs=3, seed=4, workers=1)
     _, drawn = rob.draw(3, rob.DEFAULT_SPREAD, 4)
@@ -253,7 +267,7 @@ def test_oversized_study_is_refused_before_any_run(
         raise AssertionError("a run started before the size check")
 
     monkeypatch.setattr(rob, "simulate", refuse)
-    monkeypatch.setattr(rob, "simulate_mismatched", refuse)
+    monkeypatch.setattr(rob, "simulate_many", refuse)
     out = tmp_path / "never"
     code, stdout, err = run(capsys, "robustness", "--out", str(out), *flags)
     assert code == 2 and stdout == ""
@@ -278,14 +292,15 @@ def test_study_where_every_run_failed_writes_without_raw_warnings(base, tmp_path
     """Empty histograms used to make matplotlib warn 'No artists with labels' on stderr."""
     import warnings
 
-    from scanvib.studies.robustness import Robustness, summary, write_robustness
+    from scanvib.studies.robustness import Robustness
+    from scanvib.studies.robustness_report import summary, write_robustness
 
     table = np.full((4, len(COLUMNS)), np.nan)
     table[:, COLUMNS.index("run")] = np.arange(4)
     table[:, COLUMNS.index("sensor_seed")] = 1.0
     table[:, COLUMNS.index("diverged_at")] = 0.0  # all refused as unstable
     table[:, COLUMNS.index("stable")] = 0.0
-    nominal = {"vib_rms": math.nan, "speed_error_final": math.nan, "speed_error_mean": math.nan,
+    nominal = {"vib_rms": math.nan, "speed_error_final": math.nan, "speed_error_rms": math.nan,
                "growth": math.nan}  # fmt: skip
     study = Robustness(base, 0.3, 0, table, nominal)
     with warnings.catch_warnings():
@@ -304,8 +319,114 @@ def test_progress_bar_counts_the_nominal_run_and_every_draw(
     run_robustness(base, runs=2, spread=0.1, seed=1, workers=1, progress=True)
     err = capsys.readouterr().err
     assert "robustness:   0%|          | 0/3" in err
-    assert ", nominal run]" in err and ", 2 runs on 1 process]" in err
+    assert ", nominal run]" in err and ", 2 runs on 1 thread]" in err
     said: list[str] = []
     run_robustness(base, runs=2, spread=0.1, seed=1, workers=1, progress=said.append)
-    assert said == ["nominal run", "2 runs on 1 process"]
+    assert said == ["nominal run", "2 runs on 1 thread"]
     assert capsys.readouterr().err == ""
+
+
+# --- issue 13: the draws go through the batch kernel ---------------------------------------
+
+
+def test_batch_rows_equal_single_runs(base) -> None:  # type: ignore[no-untyped-def]
+    """run_draws (simulate_many with the nominal design) gives the bits of one
+    simulate_sampled(truth, design=design_discrete(nominal)) + compute_metrics per draw."""
+    factors, seeds = draw(4, 0.3, 11)
+    factors[3, 0] = 4.0  # b_t/m_t at 4 × the design: refused as an unstable sampled loop
+    table = run_draws(base, factors, seeds, threads=2)
+    for i in range(4):
+        plant = dataclasses.replace(
+            base.plant, **{r: getattr(base.plant, r) * factors[i, j] for j, r in enumerate(RATIOS)}
+        )
+        result, diverged_at = simulate_mismatched(
+            base.with_values("sensors", seed=int(seeds[i])), plant
+        )
+        metrics = (
+            metric_row(compute_metrics(result))
+            if result is not None
+            else np.full(len(METRIC_NAMES), math.nan)
+        )
+        expected = {"diverged_at": diverged_at} | dict(zip(METRIC_NAMES, metrics, strict=True))
+        expected |= {r: getattr(plant, r) for r in RATIOS}
+        row = dict(zip(COLUMNS, table[i], strict=True))
+        for k, v in expected.items():
+            assert row[k] == v or (math.isnan(row[k]) and math.isnan(v)), (i, k, row[k], v)
+        for k, v in run_one(base, factors[i], int(seeds[i])).items():
+            assert row[k] == v or (math.isnan(row[k]) and math.isnan(v)), (i, k, row[k], v)
+    assert table[3, COLUMNS.index("diverged_at")] == 0.0  # the refused run
+    assert np.all(np.isnan(table[:3, COLUMNS.index("diverged_at")]))
+
+
+@pytest.mark.parametrize(
+    ("duration", "window_start", "save_every", "dt", "rate"),
+    [(1.5, 0.5, 1, 1e-4, 1000.0), (1.2345, 0.3, 3, 1e-4, 1000.0), (1.0, 0.25, 7, 3e-4, 750.0)],
+)
+def test_window_counts_and_head_rms_follow_the_trajectory(  # type: ignore[no-untyped-def]
+    base, duration: float, window_start: float, save_every: int, dt: float, rate: float
+) -> None:
+    sim = {"duration": duration, "window_start": window_start, "save_every": save_every, "dt": dt}
+    cfg = base.with_values("simulation", **sim).with_values("controller", sample_rate=rate)
+    result = simulate(cfg)
+    t, a = result.t, result["rel_acc"]
+    in_window = t >= window_start
+    # The last third of the window, t >= t_3; counted on the rows, not derived from the config.
+    t_3 = window_start + (2.0 / 3.0) * (t[-1] - window_start)
+    in_tail = t >= t_3
+    counts = window_counts(cfg)
+    assert counts == WindowCounts(int(in_window.sum()), int(in_tail.sum()))
+    assert 0 < counts.tail < counts.window
+    m = compute_metrics(result)
+    head = head_rms(m["vib_rms"], m["vib_rms_tail"], counts)
+    direct = math.sqrt(np.mean(a[in_window & ~in_tail] ** 2))
+    assert head == pytest.approx(direct, rel=1e-12)
+    assert m["vib_rms_tail"] == pytest.approx(math.sqrt(np.mean(a[in_tail] ** 2)), rel=1e-12)
+
+
+def test_an_interrupt_keeps_the_chunks_that_finished(  # type: ignore[no-untyped-def]
+    base, study, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import scanvib.studies.robustness as rob
+
+    real, calls = rob.simulate_many, []
+
+    def interrupted(*args, **kwargs):  # type: ignore[no-untyped-def]
+        calls.append(1)
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(rob, "simulate_many", interrupted)
+    monkeypatch.setattr(rob, "CHUNK_PER_THREAD", 3)
+    partial = run_robustness(base, runs=8, spread=0.3, seed=3, workers=1)
+    assert partial.interrupted and partial.requested == 8 and len(partial.table) == 6
+    np.testing.assert_array_equal(partial.table, study.table[:6])  # the same draws
+    calls[:] = [1, 1]  # the next call, the first chunk, is interrupted
+    with pytest.raises(KeyboardInterrupt):
+        run_robustness(base, runs=8, spread=0.3, seed=3, workers=1)
+
+
+def test_cli_writes_the_runs_that_finished_when_interrupted(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import scanvib.studies.robustness as rob
+
+    real, calls = rob.simulate_many, []
+
+    def interrupted(*args, **kwargs):  # type: ignore[no-untyped-def]
+        calls.append(1)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(rob, "simulate_many", interrupted)
+    monkeypatch.setattr(rob, "CHUNK_PER_THREAD", 1)
+    out = tmp_path / "rob"
+    argv = ("robustness", "--out", str(out), "--runs", "3", "--workers", "1", *SHORT_FLAGS)
+    code, stdout, err = run(capsys, *argv)
+    assert code == 130 and "interrupted: 1 of 3 runs finished" in err
+    assert "stable: " in stdout and "/1 (" in stdout
+    with open(out / "runs.csv", encoding="utf-8") as handle:
+        assert len(list(csv.DictReader(handle))) == 1
+    assert "**Interrupted**: 1 of 3 runs finished." in (out / "report.md").read_text("utf-8")
+    assert json.loads((out / "params.json").read_text("utf-8"))["summary"]["interrupted"]

@@ -9,6 +9,7 @@ from pathlib import Path
 import pytest
 
 from scanvib.cli import main
+from scanvib.cli.parsing import parse_grid
 from scanvib.config.params import Config
 from scanvib.errors import ConfigError
 from scanvib.tuning.sweep import run_sweep
@@ -45,11 +46,11 @@ def grid_args() -> list[str]:
 
 def test_dask_sweep_equals_local_sweep(paper: Config, tmp_path: Path, cluster: object) -> None:
     local, remote = tmp_path / "local.csv", tmp_path / "remote.csv"
-    run_sweep(fast(paper), local, grid=GRID, chunk_size=3)
+    run_sweep(fast(paper), local, grid=parse_grid(GRID), chunk_size=3)
     report = run_sweep(
         fast(paper),
         remote,
-        grid=GRID,
+        grid=parse_grid(GRID),
         chunk_size=3,
         scheduler=cluster.scheduler_address,  # type: ignore[attr-defined]
     )
@@ -65,7 +66,9 @@ def test_cli_scheduler_flag_and_resume_across_backends(
     assert main([*argv, "--out", str(local)]) == 0
     # Start in-process, interrupted after one chunk; finish on the cluster.
     with pytest.raises(KeyError):
-        run_sweep(fast(paper), remote, grid=GRID, chunk_size=4, on_chunk=lambda k: {}[k])
+        run_sweep(
+            fast(paper), remote, grid=parse_grid(GRID), chunk_size=4, on_chunk=lambda k: {}[k]
+        )
     address = cluster.scheduler_address  # type: ignore[attr-defined]
     assert main([*argv, "--out", str(remote), "--scheduler", address]) == 0
     assert "1 chunks resumed" in capsys.readouterr().out
@@ -75,8 +78,8 @@ def test_cli_scheduler_flag_and_resume_across_backends(
 def test_local_worker_processes_equal_in_process(paper: Config, tmp_path: Path) -> None:
     local, remote = tmp_path / "local.csv", tmp_path / "remote.csv"
     grid = ["controller.beta=20,160", "simulation.dt=5e-4,2.5e-4"]
-    run_sweep(fast(paper), local, grid=grid, chunk_size=2)
-    run_sweep(fast(paper), remote, grid=grid, chunk_size=2, workers=1)
+    run_sweep(fast(paper), local, grid=parse_grid(grid), chunk_size=2)
+    run_sweep(fast(paper), remote, grid=parse_grid(grid), chunk_size=2, workers=1)
     assert remote.read_bytes() == local.read_bytes()
 
 

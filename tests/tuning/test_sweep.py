@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from scanvib.cli import main
+from scanvib.cli.parsing import parse_grid
 from scanvib.config.params import Config
 from scanvib.sim.metrics import METRIC_NAMES, compute_metrics
 from scanvib.sim.simulate import simulate
@@ -136,15 +137,17 @@ def test_resume_after_interruption_gives_the_uninterrupted_rows(
 ) -> None:
     grid = ["controller.beta=10:160:7", "controller.alpha=30,60"]  # 14 runs, 5 chunks of 3
     whole, parted = tmp_path / f"whole.{suffix}", tmp_path / f"parted.{suffix}"
-    run_sweep(fast(paper), whole, grid=grid, chunk_size=3)
+    run_sweep(fast(paper), whole, grid=parse_grid(grid), chunk_size=3)
     with pytest.raises(InterruptedSweepError):
-        run_sweep(fast(paper), parted, grid=grid, chunk_size=3, on_chunk=interrupt_after(2))
+        run_sweep(
+            fast(paper), parted, grid=parse_grid(grid), chunk_size=3, on_chunk=interrupt_after(2)
+        )
     assert not parted.exists()
     parts = tmp_path / f"parted.{suffix}.parts"
     assert files_in(parts) == [f"chunk-0000000.{suffix}", f"chunk-0000001.{suffix}"]
     # A crash in the middle of writing a chunk leaves only a hidden temporary file.
     (parts / f".chunk-0000002.{suffix}.x1y2.tmp").write_bytes(b"half a row")
-    report = run_sweep(fast(paper), parted, grid=grid, chunk_size=3)
+    report = run_sweep(fast(paper), parted, grid=parse_grid(grid), chunk_size=3)
     assert (report.resumed, report.computed, report.n_chunks) == (2, 3, 5)
     assert parted.read_bytes() == whole.read_bytes()
     assert not parts.exists()
@@ -159,7 +162,7 @@ def test_resume_after_interruption_gives_the_uninterrupted_rows(
 
 def read_rows_csv_twin(paper: Config, tmp_path: Path, grid: list[str]) -> list[dict[str, str]]:
     twin = tmp_path / "twin.csv"
-    run_sweep(fast(paper), twin, grid=grid, chunk_size=3)
+    run_sweep(fast(paper), twin, grid=parse_grid(grid), chunk_size=3)
     return read_rows(twin)
 
 
@@ -319,10 +322,12 @@ def test_resumed_sweep_bar_starts_at_the_finished_runs() -> None:
 def test_auto_progress_writes_nothing_to_a_captured_stderr(
     paper: Config, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    run_sweep(fast(paper), tmp_path / "s.csv", grid=["controller.beta=5,10"], chunk_size=1)
+    run_sweep(
+        fast(paper), tmp_path / "s.csv", grid=parse_grid(["controller.beta=5,10"]), chunk_size=1
+    )
     assert capsys.readouterr().err == ""
-    run_sweep(fast(paper), tmp_path / "t.csv", grid=["controller.beta=5,10"], chunk_size=1,
-              progress=True)  # fmt: skip
+    run_sweep(fast(paper), tmp_path / "t.csv", grid=parse_grid(["controller.beta=5,10"]),
+              chunk_size=1, progress=True)  # fmt: skip
     assert "2/2 runs" in capsys.readouterr().err
 
 
@@ -400,18 +405,21 @@ def test_grid_time_estimate_is_runs_times_the_cost_of_one(
     """Runs × (steps × the budget's per-step time + the per-config cost) against the limit."""
     from scanvib.errors import ParameterError
     from scanvib.sim.budget import SECONDS_PER_RK4_STEP
-    from scanvib.tuning.grid import SECONDS_PER_CONFIG, Sweep
+    from scanvib.tuning.grid import SECONDS_PER_CONFIG, Axis, Sweep
 
     per_run = (0.3 / 5e-4) * SECONDS_PER_RK4_STEP + SECONDS_PER_CONFIG
     monkeypatch.setenv("SCANVIB_TIME_LIMIT", "1.0")
     fits = int(0.9 / per_run)  # 90 % of the limit
     over = int(1.1 / per_run) + 1
-    assert len(Sweep.from_grid(fast(paper), [f"plant.d=0:1:{fits}"])) == fits
+    assert len(Sweep.from_grid(fast(paper), [Axis.linspace("plant.d", 0, 1, fits)])) == fits
     with pytest.raises(ParameterError, match=f"the sweep grid of {over} runs .* compute"):
-        Sweep.from_grid(fast(paper), [f"plant.d=0:1:{over}"])
+        Sweep.from_grid(fast(paper), [Axis.linspace("plant.d", 0, 1, over)])
     # The estimate follows the runs' own durations, not only the base's.
     with pytest.raises(ParameterError, match="compute"):
-        Sweep.from_grid(fast(paper), [f"plant.d=0:1:{fits}", "simulation.duration=0.3,3.0"])
+        Sweep.from_grid(
+            fast(paper),
+            [Axis.linspace("plant.d", 0, 1, fits), Axis.listing("simulation.duration", [0.3, 3.0])],
+        )
 
 
 def test_one_run_too_large_in_a_grid_names_its_field(
@@ -438,10 +446,10 @@ def test_chunk_too_large_for_memory_is_refused(
     assert cli([*argv, "--chunk-size", "1000"]) == 2
     assert "chunk_size = 1000 (1000 runs in memory at once)" in one_line_error(capsys)
     assert files_in(tmp_path) == []
-    from scanvib.tuning.grid import Sweep
+    from scanvib.tuning.grid import Axis, Sweep
     from scanvib.tuning.sweep import SweepRunner
 
-    sweep = Sweep.from_grid(fast(PRESETS_PAPER()), ["plant.d=0:1:1000"])
+    sweep = Sweep.from_grid(fast(PRESETS_PAPER()), [Axis.linspace("plant.d", 0, 1, 1000)])
     assert SweepRunner(sweep, out, chunk_size=400).chunk_size == 400  # 400 runs fit
 
 
@@ -702,3 +710,55 @@ def test_one_costly_value_among_many_is_found_at_a_corner(
     assert cli(argv) == 2
     assert "simulation.duration = 1e+09 s" in one_line_error(capsys)
     assert files_in(tmp_path) == []
+
+
+def test_the_library_takes_axes_and_names_fields(paper: Config) -> None:
+    from scanvib.errors import ConfigError
+    from scanvib.tuning.grid import Axis, Sweep
+
+    # linspace's ends are exact and its inner values those of start + i·(stop - start)/(n - 1)
+    assert Axis.linspace("controller.beta", 10, 20, 5).values() == (10.0, 12.5, 15.0, 17.5, 20.0)
+    for bad, words in [
+        (lambda: Axis.linspace("controller.beta", 3, 2, 2), "sweep.grid controller.beta stop"),
+        (lambda: Axis.linspace("controller.beta", 1, 2, 0), "sweep.grid controller.beta count"),
+        (lambda: Axis.linspace("controller.beta", 1, math.inf, 2), "span"),
+        (lambda: Axis.listing("controller.beta", []), "lists 0 values"),
+        (lambda: Axis.listing("controller.nope", [1]), "unknown key controller.nope"),
+    ]:
+        with pytest.raises(ConfigError, match=words):
+            bad()
+    twice = [Axis.listing("controller.beta", [1, 2]), Axis.listing("controller.beta", [3])]
+    with pytest.raises(
+        ConfigError, match=r"^sweep\.grid key controller\.beta is given more than once"
+    ):
+        Sweep.from_grid(fast(paper), twice)
+    with pytest.raises(ConfigError, match=r"^sweep\.grid and sweep\.samples are both given"):
+        run_sweep(fast(paper), "x.csv")
+
+
+@pytest.mark.parametrize("suffix", ["csv", "parquet"])
+def test_a_sampled_rig_sweep_resumes_with_no_lost_or_repeated_rows(
+    tmp_path: Path, suffix: str
+) -> None:
+    """The rig loop (mems sensors, random plate, |u| <= 0.3) through the batch kernel, resumed."""
+    from scanvib.config.params import PRESETS
+
+    base = PRESETS["mems"].with_values("simulation", duration=1.2, window_start=1.0)
+    base = base.with_values("surface", profile="random").with_values("actuator", u_max=0.3)
+    grid = parse_grid(["sensors.seed=0:6:7", "controller.beta=80,160"])  # 14 runs
+    whole, parted = tmp_path / f"whole.{suffix}", tmp_path / f"parted.{suffix}"
+    run_sweep(base, whole, grid=grid, chunk_size=4)
+    with pytest.raises(InterruptedSweepError):
+        run_sweep(base, parted, grid=grid, chunk_size=4, on_chunk=interrupt_after(2))
+    report = run_sweep(base, parted, grid=grid, chunk_size=4)
+    assert (report.resumed, report.computed, report.n_chunks) == (2, 2, 4)
+    assert parted.read_bytes() == whole.read_bytes()
+    if suffix == "csv":  # every row once, each equal to its single run
+        rows = list(csv.DictReader(whole.open()))
+        pairs = [(float(r["sensors.seed"]), float(r["controller.beta"])) for r in rows]
+        assert len(pairs) == 14 == len(set(pairs))
+        r = rows[5]
+        one = base.with_values("sensors", seed=int(float(r["sensors.seed"]))).with_values(
+            "controller", beta=float(r["controller.beta"])
+        )
+        assert float(r["vib_rms"]) == compute_metrics(simulate(one))["vib_rms"]

@@ -21,7 +21,9 @@ from scanvib.config.sources import Assembled, assemble
 from scanvib.io.files import Outputs, json_safe
 
 __all__ = [
+    "DEFAULT_SAID",
     "FLAG_KEYS",
+    "HelpFormatter",
     "Parser",
     "add_parameter_flags",
     "assembled_from_args",
@@ -48,8 +50,34 @@ FLAG_KEYS: dict[str, tuple[str, str]] = {
 }
 
 
+#: Flags whose ``--help`` line names the command's default (it differs between commands).
+DEFAULT_SAID = ("preset",)
+
+
+class HelpFormatter(argparse.HelpFormatter):
+    """argparse's formatter, adding "(default: …)" to the flags of :data:`DEFAULT_SAID`.
+
+    The default is the command's own (``scanvib experiment --help`` says mems,
+    ``scanvib simulate --help`` paper) while the help text stays the same for
+    every command, so the CLI reference lists the shared flags once.
+    """
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = super()._get_help_string(action)
+        if action.dest in DEFAULT_SAID and text is not None:
+            text += " (default: %(default)s)"
+        return text
+
+
 class Parser(argparse.ArgumentParser):
-    """An ArgumentParser whose usage errors are one line with exit status 2."""
+    """An ArgumentParser whose usage errors are one line with exit status 2.
+
+    Its help names the command's own default ``--preset`` (:class:`HelpFormatter`).
+    """
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> NoReturn:
         command = self.prog.removeprefix("scanvib").strip()
@@ -57,10 +85,13 @@ class Parser(argparse.ArgumentParser):
         self.exit(2, f"scanvib: error: {where}{message}\n")
 
 
-def add_parameter_flags(parser: argparse.ArgumentParser) -> None:
-    """The parameter flags shared by every command that builds a configuration."""
+def add_parameter_flags(parser: argparse.ArgumentParser, preset: str = "paper") -> None:
+    """The parameter flags shared by every command that builds a configuration.
+
+    ``preset`` is the command's default ``--preset`` (a :class:`Parser`'s help names it).
+    """
     g = parser.add_argument_group("parameters (preset < --config < flags < --set)")
-    g.add_argument("--preset", default="paper", help="named preset (default: paper)")
+    g.add_argument("--preset", default=preset, help="named preset")
     g.add_argument("--config", metavar="FILE", help="TOML file with [plant] [controller] ...")
     g.add_argument("--controller", metavar="KIND", help="paper, passive or open-loop")
     g.add_argument("--alpha", metavar="A", help="α, virtual damping gain [1/s]")

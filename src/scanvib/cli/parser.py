@@ -22,9 +22,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"scanvib {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
 
-    def command(name: str, handler: Callable[[argparse.Namespace], int], doc: str) -> Any:
+    def command(
+        name: str, handler: Callable[[argparse.Namespace], int], doc: str, preset: str = "paper"
+    ) -> Any:
         p = sub.add_parser(name, help=doc, description=doc)
-        add_parameter_flags(p)
+        add_parameter_flags(p, preset)
         p.set_defaults(handler=handler)
         return p
 
@@ -93,16 +95,16 @@ def build_parser() -> argparse.ArgumentParser:
         "experiment",
         studies.cmd_experiment,
         "Section 5 in simulation (default preset: mems)",
+        preset="mems",
     )
-    p.set_defaults(preset="mems")
     p.add_argument("--out", metavar="DIR", required=True, help="output folder")
     p.add_argument("--seeds", type=int, default=10, metavar="K", help="plates of the seed spread")
     p = command(
         "robustness",
         studies.cmd_robustness,
-        "Monte Carlo over plant mismatch (preset: mems)",
+        "Monte Carlo over plant mismatch (default preset: mems)",
+        preset="mems",
     )
-    p.set_defaults(preset="mems")
     p.add_argument("--out", metavar="DIR", required=True, help="output folder")
     p.add_argument("--runs", type=int, default=300, metavar="N", help="number of runs")
     p.add_argument("--spread", type=float, default=0.3, metavar="S", help="± relative spread")
@@ -122,8 +124,12 @@ def build_parser() -> argparse.ArgumentParser:
         "--method", dest="methods", action="append", metavar="NAME",
         help="run only this method (repeatable; default: all)",
     )  # fmt: skip
-    p = command("export-c", studies.cmd_export_c, "the sampled controller as C99 with test vectors")
-    p.set_defaults(preset="mems")
+    p = command(
+        "export-c",
+        studies.cmd_export_c,
+        "the sampled controller as C99 with test vectors",
+        preset="mems",
+    )
     p.add_argument("--sample-rate", metavar="HZ", help="controller rate (default: the config's)")
     p.add_argument("--out", metavar="DIR", required=True, help="output folder")
     g = p.add_mutually_exclusive_group()

@@ -2,7 +2,7 @@
 
 The library validates typed values and its errors name fields or arguments
 (``controller.sample_rate``, ``u_max``); the syntax of a flag's text
-(``START:STOP:COUNT[:log]``, ``LO:HI``, ``plant.KEY=*FACTOR``) is parsed here,
+(``START:STOP:COUNT[:log]``, ``LO:HI``, ``plant.KEY=*FACTOR``, ``--grid``) is parsed here,
 and its messages name the flag where the text is at fault. :func:`with_flags`
 rewords a library error that names an argument the user set by a flag.
 """
@@ -10,7 +10,7 @@ rewords a library error that names an argument the user set by a flag.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from typing import Any
 
 import numpy as np
@@ -19,14 +19,19 @@ from scanvib.analysis.maps import Grid, make_grid
 from scanvib.analysis.theorem1 import check_beta_range, check_weight
 from scanvib.config.params import Config
 from scanvib.config.runs import normalize
-from scanvib.config.sources import apply, split_key
+from scanvib.config.sources import apply, parse_value, split_key
 from scanvib.errors import ConfigError, ParameterError, ScanvibError
 from scanvib.identify.testplan import check_band
+from scanvib.tuning.grid import Axis
 
 __all__ = [
+    "GRID_SYNTAX",
     "TUNE_FLAGS",
+    "grid_flags",
     "parse_band",
     "parse_beta_range",
+    "parse_grid",
+    "parse_grid_item",
     "parse_map_grid",
     "parse_perturbation",
     "parse_range",
@@ -212,3 +217,85 @@ def parse_perturbation(text: str, base: Config) -> dict[str, dict[str, Any]]:
         out.setdefault(section, {})[name] = normalize(f"plant.{name}", value)
     apply(base, out)  # validates the combination
     return out
+
+
+#: The syntax of one ``--grid`` item.
+GRID_SYNTAX = "KEY=START:STOP:COUNT or KEY=V1,V2,..."
+
+
+def _grid_number(text: str, what: str, item: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise ConfigError(f"--grid {item!r}: {what} {text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise ConfigError(f"--grid {item!r}: {what} {text!r} is not finite")
+    return value
+
+
+def parse_grid_item(item: str) -> Axis:
+    """One ``--grid`` item → a sweep axis (:class:`scanvib.tuning.grid.Axis`), values unbuilt.
+
+    ``KEY=START:STOP:COUNT`` is ``COUNT`` evenly spaced values, ends included;
+    ``KEY=V1,V2,...`` lists them (each parsed as ``--set`` parses a value).
+
+    Examples
+    --------
+    >>> parse_grid_item("controller.beta=10:30:3").values()
+    (10.0, 20.0, 30.0)
+    >>> parse_grid_item("controller.kind=paper,passive").listed
+    ('paper', 'passive')
+    """
+    key, sep, spec = item.partition("=")
+    key, spec = key.strip(), spec.strip()
+    if not sep or not key or not spec:
+        raise ConfigError(f"--grid {item!r} is invalid; allowed: {GRID_SYNTAX}")
+    split_key(key)
+    if ":" in spec:
+        parts = spec.split(":")
+        if len(parts) != 3:
+            raise ConfigError(f"--grid {item!r} is invalid; allowed: {GRID_SYNTAX}")
+        start = _grid_number(parts[0], "start", item)
+        stop = _grid_number(parts[1], "stop", item)
+        try:
+            count = int(parts[2])
+        except ValueError:
+            raise ConfigError(f"--grid {item!r}: count {parts[2]!r} is not an integer") from None
+        if count < 1:
+            raise ConfigError(f"--grid {item!r}: count {count} is out of range; allowed: >= 1")
+        if stop < start:
+            raise ConfigError(f"--grid {item!r}: stop {stop:g} < start {start:g}")
+        return Axis.linspace(key, start, stop, count)
+    texts = [t.strip() for t in spec.split(",")]
+    if any(not t for t in texts):
+        raise ConfigError(f"--grid {item!r} has an empty value; allowed: {GRID_SYNTAX}")
+    return Axis.listing(key, [parse_value(t) for t in texts])
+
+
+def parse_grid(items: Sequence[str]) -> list[Axis]:
+    """The ``--grid`` items → their axes, in order (:func:`parse_grid_item`).
+
+    Examples
+    --------
+    >>> [a.count for a in parse_grid(["controller.beta=5,10", "controller.alpha=0:60:4"])]
+    [2, 4]
+    """
+    return [parse_grid_item(item) for item in items]
+
+
+def grid_flags(items: Sequence[str], axes: Sequence[Axis]) -> list[tuple[str, str]]:
+    """The library's names of the grid (``sweep.grid ...``) → the ``--grid`` items they came from.
+
+    For :func:`with_flags` on an error of :func:`scanvib.tuning.sweep.run_sweep`.
+
+    Examples
+    --------
+    >>> items = ["controller.beta=5,10"]
+    >>> error = ConfigError("sweep.grid controller.beta (2 values) is too large")
+    >>> str(with_flags(error, grid_flags(items, parse_grid(items))))
+    "--grid 'controller.beta=5,10' (controller.beta: 2 values) is too large"
+    """
+    words = [("sweep.grid key ", "--grid key ")]
+    for item, axis in zip(items, axes, strict=True):
+        words.append((axis.label, f"--grid {item!r} ({axis.key}: {axis.count} values)"))
+    return words

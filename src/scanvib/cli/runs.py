@@ -11,7 +11,7 @@ from pathlib import Path
 from scanvib.cli.common import assembled_from_args, config_from_args, json_line, outputs_for, warn
 from scanvib.config.effect import check_settings
 from scanvib.config.sources import to_toml
-from scanvib.errors import ConfigError
+from scanvib.errors import ConfigError, ScanvibError
 
 __all__ = ["cmd_analyze", "cmd_config", "cmd_paper", "cmd_simulate", "cmd_sweep", "cmd_tune"]
 
@@ -101,6 +101,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
+    from scanvib.cli.parsing import grid_flags, parse_grid, with_flags
     from scanvib.tuning.lock import lock_path, parts_dir
     from scanvib.tuning.sweep import run_sweep
 
@@ -112,17 +113,23 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     outputs.file("the sweep's lock file", lock_path(out))
     outputs.folder("the sweep's parts folder", parts_dir(out))
     start = time.perf_counter()
-    report = run_sweep(
-        config,
-        args.out,
-        grid=args.grid,
-        samples=args.samples,
-        chunk_size=args.chunk_size,
-        scheduler=args.scheduler,
-        workers=args.workers,
-        connect_timeout=args.connect_timeout,
-        user_keys=built.explicit,
-    )
+    if bool(args.grid) == (args.samples is not None):
+        raise ConfigError("give --grid (repeatable) or --samples FILE.csv, not both or neither")
+    axes = parse_grid(args.grid)
+    try:
+        report = run_sweep(
+            config,
+            args.out,
+            grid=axes or None,
+            samples=args.samples,
+            chunk_size=args.chunk_size,
+            scheduler=args.scheduler,
+            workers=args.workers,
+            connect_timeout=args.connect_timeout,
+            user_keys=built.explicit,
+        )
+    except ScanvibError as exc:
+        raise with_flags(exc, grid_flags(args.grid, axes)) from None
     if report.already_complete:
         print(f"{args.out} is already complete ({report.n_runs} runs); nothing to do")
         return 0

@@ -46,9 +46,8 @@ def cmd_robustness(args: argparse.Namespace) -> int:
         STUDY_SETS,
         check_options,
         run_robustness,
-        summary,
-        write_robustness,
     )
+    from scanvib.studies.robustness_report import summary, write_robustness
 
     config = config_from_args(
         args, ROBUSTNESS_DEFAULTS, STUDY_SETS, "the robustness study draws it for each run"
@@ -61,13 +60,16 @@ def cmd_robustness(args: argparse.Namespace) -> int:
     written = write_robustness(study, args.out)
     info = summary(study)
     pct = info["percentiles"]
+    if study.interrupted:
+        print(f"scanvib: interrupted: {info['runs']} of {study.requested} runs finished, "
+              "written", file=sys.stderr)  # fmt: skip
     print(f"stable: {info['stable']}/{info['runs']} ({100 * info['fraction_stable']:.1f}%)")
     for name in ("vib_rms", "speed_error_final"):
         if pct[name]["p50"] is not None:  # None: no run finished
             print(f"{name}: p5 {pct[name]['p5']:.4g}, median {pct[name]['p50']:.4g}, "
                   f"p95 {pct[name]['p95']:.4g}")  # fmt: skip
     print(f"wrote {len(written)} files to {args.out} in {time.perf_counter() - start:.2f} s")
-    return 0
+    return 130 if study.interrupted else 0
 
 
 def cmd_compare(args: argparse.Namespace) -> int:

@@ -8,7 +8,14 @@
 the one implementation used by the simulator
 (:func:`scanvib.sim.hybrid.hybrid_kernel`), by log replay and to make the C
 export's test vectors; :class:`Controller` wraps it in a small object with
-``reset()``, ``calibrate()`` and ``step()`` that allocates nothing per step.
+``reset()``, ``calibrate()`` and ``step()`` that allocates nothing per step,
+and ``run()`` / ``trace()``, which step through many samples in one compiled
+call (:func:`controller_run`).
+
+``Controller.step`` calls the compiled step's entry point for its own
+records directly (resolved once, in the constructor): numba's dispatcher
+would otherwise work out the types of the records on every call, which costs
+several times the step itself.
 
 Fault detection never fires on fault-free readings: the first sample after a
 reset is the reference of the spike check, readings at an accelerometer's
@@ -20,8 +27,10 @@ one that can work on the configured sensors
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
+import numba
 import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike
@@ -39,11 +48,14 @@ from scanvib.discrete.sampled import (
     DesignRecord,
     DiscreteDesign,
 )
+from scanvib.errors import ParameterError
 
 __all__ = [
     "HEALTH_DTYPE",
     "Controller",
     "ControllerState",
+    "Trace",
+    "controller_run",
     "controller_step",
     "is_fault",
     "new_state",
@@ -88,6 +100,26 @@ class ControllerState(NamedTuple):
     health: np.ndarray
     offsets: np.ndarray
     work: np.ndarray
+
+
+class Trace(NamedTuple):
+    """What :func:`controller_run` records of each sample k.
+
+    Attributes
+    ----------
+    u : numpy.ndarray
+        Outputs u[k], shape (n,), input units.
+    c : numpy.ndarray
+        Controller state c[k] before the step (the state u[k] comes from),
+        shape (n, N_CTRL); shape (0, N_CTRL) records none.
+    fault : numpy.ndarray
+        Whether the sensor-fault fallback was active after sample k, bool,
+        shape (n,); shape (0,) records none.
+    """
+
+    u: np.ndarray
+    c: np.ndarray
+    fault: np.ndarray
 
 
 #: A fault monitor right after a reset.
@@ -279,6 +311,64 @@ def controller_step(
     return u
 
 
+@njit(cache=True)
+def controller_run(
+    design: DesignRecord, state: ControllerState, m: np.ndarray, u_prev: float, trace: Trace
+) -> float:
+    """:func:`controller_step` over the samples m[k], k = 0 … n-1, in one compiled loop.
+
+    Parameters
+    ----------
+    design : DesignRecord
+        The design (:meth:`scanvib.discrete.sampled.DiscreteDesign.record`).
+    state : ControllerState
+        Updated in place from c[0] to c[n].
+    m : numpy.ndarray
+        Raw readings, shape (n, N_MEAS), C-contiguous float64, columns as the
+        ``m`` of :func:`controller_step` (SI units, NaN = dropped).
+    u_prev : float
+        The input applied before sample 0 (for the rate limit).
+    trace : Trace
+        Filled in place: ``u`` always; ``c`` and ``fault`` unless they have
+        length 0.
+
+    Returns
+    -------
+    float
+        The last output u[n-1] (``u_prev`` when n = 0).
+
+    Examples
+    --------
+    >>> from scanvib.config.params import PRESETS
+    >>> from scanvib.discrete.sampled import design_discrete
+    >>> d = design_discrete(PRESETS["mems"])
+    >>> m = np.zeros((3, N_MEAS))
+    >>> trace = Trace(np.zeros(3), np.zeros((0, N_CTRL)), np.zeros(3, np.bool_))
+    >>> u = controller_run(d.record(), new_state(d), m, 0.0, trace)
+    >>> bool(u == trace.u[-1]), trace.fault.tolist()
+    (True, [False, False, False])
+    """
+    keep_c, keep_fault = trace.c.shape[0] > 0, trace.fault.shape[0] > 0
+    for k in range(m.shape[0]):
+        if keep_c:
+            trace.c[k, :] = state.c
+        u_prev = controller_step(design, state, m[k], u_prev)
+        trace.u[k] = u_prev
+        if keep_fault:
+            trace.fault[k] = state.health[0].fault
+    return u_prev
+
+
+def _compiled_entry(dispatcher: Any, *args: Any) -> Callable[..., Any]:
+    """The compiled entry point of ``dispatcher`` for the types of ``args``, without dispatch.
+
+    Calling it skips numba's type resolution of the arguments (most of the
+    cost of a call with records); it must then be called with arguments of
+    exactly these types. Compiles, or loads from the cache, when needed.
+    """
+    return dispatcher.compile(tuple(numba.typeof(a) for a in args))
+
+
 class Controller:
     """The sampled controller as a small object: ``reset()``, ``calibrate()``, ``step()``.
 
@@ -309,6 +399,15 @@ class Controller:
     >>> ctrl.reset()
     >>> ctrl.u
     0.0
+
+    Many samples in one call (rows [ẋ_t, ẍ_t, ẍ_s, V_cmd]) give the outputs one
+    ``step()`` per row gives:
+
+    >>> m = np.tile([0.0, 0.0, 0.0, 0.05], (3, 1))
+    >>> u = ctrl.run(m)
+    >>> ctrl.reset()
+    >>> u.tolist() == [ctrl.step(*row) for row in m]
+    True
     """
 
     def __init__(self, design: DiscreteDesign) -> None:
@@ -319,7 +418,22 @@ class Controller:
         self.offsets = self._kernel_state.offsets
         self._m = np.zeros(N_MEAS)
         self.u = 0.0
+        self._resolve()
         self.reset()
+
+    def _resolve(self) -> None:
+        """Look up the compiled step for this object's records (see the module docstring)."""
+        args = (self._record, self._kernel_state, self._m, 0.0)
+        self._step = _compiled_entry(controller_step, *args)
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        del state["_step"]  # a compiled entry point: looked up again when unpickled
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._resolve()
 
     def reset(self) -> None:
         """Zero the filters, the reference, the offset tracker and the fault monitor.
@@ -351,5 +465,34 @@ class Controller:
         """Advance one sample with the raw readings (SI units; NaN = missing); return u[k]."""
         m = self._m
         m[M_VEL], m[M_ACC], m[M_HEAD], m[M_CMD] = drive_vel, drive_acc, head_acc, command
-        self.u = controller_step(self._record, self._kernel_state, m, self.u)
+        self.u = self._step(self._record, self._kernel_state, m, self.u)
         return self.u
+
+    def run(self, m: ArrayLike) -> np.ndarray:
+        """Advance ``len(m)`` samples in one compiled call; return u[k], shape (n,).
+
+        ``m`` has shape (n, 4), rows [ẋ_t, ẍ_t, ẍ_s, V_cmd] as the arguments of
+        :meth:`step` (SI units; NaN = missing); the outputs, the state and the
+        fault monitor are those of n calls of :meth:`step`, bit for bit.
+        """
+        return self.trace(m, states=False).u
+
+    def trace(self, m: ArrayLike, states: bool = True) -> Trace:
+        """:meth:`run`, also recording the state before and the fault flag after each sample.
+
+        Returns
+        -------
+        Trace
+            ``u`` (n,), ``c`` (n, N_CTRL) the state each u[k] comes from (shape
+            (0, N_CTRL) with ``states`` false) and ``fault`` (n,) the value of
+            :attr:`fault` after sample k.
+        """
+        readings = np.ascontiguousarray(m, dtype=np.float64)
+        if readings.ndim != 2 or readings.shape[1] != N_MEAS:
+            raise ParameterError(
+                f"Controller readings m has shape {readings.shape}; allowed: (n, {N_MEAS})"
+            )
+        n = readings.shape[0]
+        out = Trace(np.empty(n), np.empty((n if states else 0, N_CTRL)), np.empty(n, np.bool_))
+        self.u = controller_run(self._record, self._kernel_state, readings, float(self.u), out)
+        return out

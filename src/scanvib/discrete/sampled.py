@@ -432,7 +432,3 @@ def design_discrete(config: Config) -> DiscreteDesign:
     (0.001, 10.0, True)
     """
     return design(config, config.controller.sample_rate, **limits(config))
-
-
-#: The former name of :func:`design_discrete`, kept for its callers.
-design_discrete = design_discrete

@@ -140,6 +140,33 @@ class Shaper:
         x = np.asarray(signal, dtype=float)
         if x.ndim != 1:
             raise ParameterError(f"signal has shape {x.shape}; allowed: a 1-D array")
+        lags, weights = self.taps(dt)
+        y = np.zeros_like(x)
+        before = x[0] if initial is None else float(initial)
+        for lag, w in zip(lags, weights, strict=True):
+            if lag == 0:
+                y += w * x
+            elif lag < x.size:
+                y[lag:] += w * x[:-lag]
+                y[:lag] += w * before
+            else:
+                y += w * before if x.size else 0.0
+        return y
+
+    def taps(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """The shaper as an FIR filter at sample interval ``dt``: (lags, weights).
+
+        Each impulse is split between the two samples around it, as
+        :meth:`apply` describes; only the non-zero taps are returned, in
+        ascending lag (int64, samples), so y[n] = Σ_i w_i x[n - lag_i].
+
+        Examples
+        --------
+        >>> zv = Shaper("zv", np.array([0.5, 0.5]), np.array([0.0, 0.0025]))
+        >>> lags, weights = zv.taps(0.001)
+        >>> lags.tolist(), weights.tolist()
+        ([0, 2, 3], [0.5, 0.25, 0.25])
+        """
         dt = _real("dt", dt, "s")
         if not (dt > 0.0 and math.isfinite(dt)):
             raise ParameterError(f"dt = {dt!r} s is out of range; allowed: finite dt > 0 s")
@@ -150,18 +177,8 @@ class Shaper:
         hi_w = self.amplitudes * (p - lo)
         lags = np.concatenate((lo, lo + 1.0)).astype(np.int64)
         kernel = np.bincount(lags, weights=np.concatenate((self.amplitudes - hi_w, hi_w)))
-        y = np.zeros_like(x)
-        before = x[0] if initial is None else float(initial)
-        for lag in np.flatnonzero(kernel):
-            w = kernel[lag]
-            if lag == 0:
-                y += w * x
-            elif lag < x.size:
-                y[lag:] += w * x[:-lag]
-                y[:lag] += w * before
-            else:
-                y += w * before if x.size else 0.0
-        return y
+        nonzero = np.flatnonzero(kernel)
+        return nonzero.astype(np.int64), kernel[nonzero]
 
 
 class ShaperDelay(NamedTuple):

@@ -158,11 +158,12 @@ def make_vectors(config: Config) -> Vectors:
     ctrl = Controller(design)
     rate, duration = config.controller.sample_rate, scenario.simulation.duration
     ctrl.offsets[:] = sensors.build(scenario.sensors, rate, duration).offsets
-    flags = np.zeros(len(samples))
-    for k, (t, vel, acc, head, command, u) in enumerate(samples):
-        if ctrl.step(vel, acc, head, command) != u:  # pragma: no cover - one implementation
-            raise AssertionError(f"the Controller replay differs from the run at t = {t}")
-        flags[k] = ctrl.fault
+    trace = ctrl.trace(samples[:, 1:5], states=False)  # columns vel, acc, head, command
+    differ = np.flatnonzero(trace.u != samples[:, 5])
+    if differ.size:  # pragma: no cover - one implementation
+        t = samples[differ[0], 0]
+        raise AssertionError(f"the Controller replay differs from the run at t = {t}")
+    flags = trace.fault.astype(float)
     data = np.column_stack([samples, flags, np.abs(samples[:, -1]) == design.u_max])
     return Vectors(config, scenario, ctrl.offsets.copy(), data, tuple(notes))
 

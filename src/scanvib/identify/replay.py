@@ -65,7 +65,19 @@ import numpy as np
 from scanvib.config import sensor_limits
 from scanvib.config.params import Config
 from scanvib.discrete.controller import Controller
-from scanvib.discrete.sampled import CATD, CQ1, CQ2, CVTD, design, limits
+from scanvib.discrete.sampled import (
+    CATD,
+    CQ1,
+    CQ2,
+    CVTD,
+    M_ACC,
+    M_CMD,
+    M_HEAD,
+    M_VEL,
+    N_MEAS,
+    design,
+    limits,
+)
 from scanvib.errors import ParameterError
 from scanvib.identify.logs import VALUE_LIMITS, Log, check_rate, check_values
 from scanvib.model.controller import error_signals
@@ -249,17 +261,19 @@ def replay(
     source = _set_offsets(ctrl, config, log, rate, offsets, warn)
     command = speed_command(config, rate, log.n)
     alpha, T = config.controller.alpha, config.controller.T
+    m = np.empty((log.n, N_MEAS))
+    m[:, M_VEL], m[:, M_ACC], m[:, M_HEAD], m[:, M_CMD] = (log.drive_vel, log.drive_acc,
+                                                          log.head_acc, command)  # fmt: skip
+    trace = ctrl.trace(m)  # one compiled call; c[k] is the state u[k] comes from
+    c = trace.c
+    # The compiled error_signals' formula, on the whole trace at once (numpy, same rounding).
+    err_vel, err_acc = error_signals.py_func(
+        log.drive_vel, log.drive_acc - ctrl.offsets[0], c[:, CQ1], c[:, CQ2], c[:, CVTD],
+        c[:, CATD], alpha, T,
+    )  # fmt: skip
     out = np.zeros((log.n, len(REPLAY_COLUMNS)))
-    c = ctrl.state
-    for k in range(log.n):
-        vel, acc, head = log.drive_vel[k], log.drive_acc[k], log.head_acc[k]
-        err_vel, err_acc = error_signals(
-            vel, acc - ctrl.offsets[0], c[CQ1], c[CQ2], c[CVTD], c[CATD], alpha, T
-        )
-        row = out[k]
-        row[3], row[4], row[5], row[6], row[7] = c[CQ1] - c[CQ2], err_vel, err_acc, c[CVTD], c[CATD]
-        row[2] = ctrl.step(vel, acc, head, command[k])
-        row[9] = float(ctrl.fault)
+    out[:, 2], out[:, 3], out[:, 4], out[:, 5] = trace.u, c[:, CQ1] - c[:, CQ2], err_vel, err_acc
+    out[:, 6], out[:, 7], out[:, 9] = c[:, CVTD], c[:, CATD], trace.fault
     out[:, 0] = log.t
     out[:, 1] = log.u
     out[:, 8] = (log.head_acc - ctrl.offsets[1]) - (log.drive_acc - ctrl.offsets[0])

@@ -3,7 +3,7 @@
 It integrates the open-loop plant of Eqs. (1)-(3) (dead-zone law, flat
 plate) over segments of a log, each from its own initial state, under the
 logged input held over each sample, and reads it the way the sampled kernel
-(:func:`scanvib.sim.hybrid.hybrid_kernel`) reads its sensors: at t_k, under the
+(:func:`scanvib.sim.rig_loop.hybrid_kernel`) reads its sensors: at t_k, under the
 input of the previous sample. The right-hand side is built from the scalar
 functions of :mod:`scanvib.model.plant`.
 

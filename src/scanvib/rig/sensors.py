@@ -10,8 +10,13 @@ sensor samples at its own rate and the controller reads the latest sample.
 The relative acceleration is the head reading minus the drive reading, as on
 the rig. The encoder velocity is quantized to ``encoder_resolution``.
 
-Standstill calibration (:func:`calibrate`): with the drive at rest before the
-scan, both true accelerations are zero, so the mean reading over
+The noise is counter-based (:mod:`scanvib.rig.noise`): sample j of an
+accelerometer is a function of the seed, the sensor and j alone
+(:func:`accel_noise`), drawn when it is needed, so a run stores no noise and
+a batch draws the same noise however it is split.
+
+Standstill calibration (:func:`calibration_offsets`): with the drive at rest
+before the scan, both true accelerations are zero, so the mean reading over
 ``calibration_time`` estimates each offset; the controller subtracts it.
 
 Whether a stuck-reading check can work on these sensors is decided in
@@ -31,14 +36,24 @@ from scanvib.config.sensor_limits import (
     noise_std,
     sensor_rates,
 )
+from scanvib.errors import ParameterError
+from scanvib.rig.noise import (
+    CAL_DRIVE,
+    MAX_SEED,
+    SCAN_DRIVE,
+    SCAN_HEAD,
+    standard_normal,
+    stream_key,
+)
 
 __all__ = [
     "ACCEL_DTYPE",
     "DRIVE",
     "HEAD",
     "SensorModel",
+    "accel_noise",
     "build",
-    "calibrate",
+    "calibration_offsets",
     "clip_levels",
     "ideal",
     "quantize",
@@ -83,8 +98,13 @@ class SensorModel(NamedTuple):
     accel : numpy.ndarray
         Shape (2,), :data:`ACCEL_DTYPE`: the constants of the drive and the
         head accelerometer (indices :data:`DRIVE`, :data:`HEAD`).
-    noise : numpy.ndarray
-        Shape (2, n): the noise sample of each accelerometer sample, m/s².
+    keys : numpy.ndarray
+        Shape (2,), uint64: the key of each accelerometer's scan noise stream,
+        ``stream_key(seed, SCAN_DRIVE)`` and ``stream_key(seed, SCAN_HEAD)``
+        (:mod:`scanvib.rig.noise`); :func:`accel_noise` draws from them.
+    sigma : numpy.ndarray
+        Shape (2,): each accelerometer's noise standard deviation at its own
+        sample rate, m/s².
     encoder_resolution : float
         Velocity quantization, m/s.
     offsets : numpy.ndarray
@@ -94,38 +114,157 @@ class SensorModel(NamedTuple):
     --------
     >>> from scanvib.config.params import MEMS_SENSORS
     >>> model = build(MEMS_SENSORS, controller_rate=1000.0, duration=0.1)
-    >>> float(model.accel[HEAD]["period"]), model.noise.shape
-    (0.001, (2, 102))
+    >>> float(model.accel[HEAD]["period"]), model.keys.dtype, model.sigma.shape
+    (0.001, dtype('uint64'), (2,))
     """
 
     enabled: bool
     accel: np.ndarray
-    noise: np.ndarray
+    keys: np.ndarray
+    sigma: np.ndarray
     encoder_resolution: float
     offsets: np.ndarray
 
 
-def build(params: SensorParams, controller_rate: float, duration: float) -> SensorModel:
-    """The sensor model for a run of ``duration`` s at ``controller_rate`` Hz.
+@njit(cache=True)
+def accel_noise(model: SensorModel, i: int, j: int) -> float:
+    """The noise of sample ``j`` ≥ 0 of accelerometer ``i`` during the scan, m/s².
 
-    Noise is drawn from ``numpy.random.default_rng(params.seed)``, one stream
-    per accelerometer (``SeedSequence.spawn``): the calibration samples first,
-    then the scan. The same seed gives the same readings. With
-    ``params.enabled`` false the measurements are ideal (:func:`ideal`).
+    ``model.sigma[i] * standard_normal(model.keys[i], j)``: a pure function of
+    the seed, the sensor and the sample index, so the kernel draws it when the
+    sample is due and nothing is stored (0 for the :func:`ideal` model).
+
+    Parameters
+    ----------
+    model : SensorModel
+        The sensors (:func:`build`).
+    i : int
+        Accelerometer, :data:`DRIVE` or :data:`HEAD`.
+    j : int
+        Index of the sensor's sample, counted at its own rate from the scan start.
+
+    Returns
+    -------
+    float
+        The noise added to that reading, m/s².
+
+    Examples
+    --------
+    >>> from scanvib.config.params import MEMS_SENSORS
+    >>> model = build(MEMS_SENSORS, controller_rate=1000.0, duration=1.0)
+    >>> x = accel_noise(model, HEAD, 250)
+    >>> x == accel_noise(model, HEAD, 250) != accel_noise(model, DRIVE, 250)
+    True
+    >>> accel_noise(ideal(), DRIVE, 250)
+    0.0
     """
+    return model.sigma[i] * standard_normal(model.keys[i], j)
+
+
+@njit(cache=True)
+def calibration_offsets(
+    accel: np.ndarray, sigma: np.ndarray, seed: int, n_cal: np.ndarray
+) -> np.ndarray:
+    """Offsets estimated at standstill: the mean reading with zero true acceleration.
+
+    Accelerometer ``i`` takes ``n_cal[i]`` readings
+    ``read_accelerometer(0, sigma[i]·standard_normal(stream_key(seed, CAL_DRIVE + i), j), ...)``,
+    j = 0 ... n_cal[i] - 1, summed in a plain loop; no readings give 0.
+
+    Parameters
+    ----------
+    accel : numpy.ndarray
+        Shape (2,), :data:`ACCEL_DTYPE`: the accelerometers' constants.
+    sigma : numpy.ndarray
+        Shape (2,): noise standard deviation of each at its own rate, m/s².
+    seed : int
+        The run's noise seed, 0 ≤ seed ≤ :data:`scanvib.rig.noise.MAX_SEED`.
+    n_cal : numpy.ndarray
+        Shape (2,), int64: number of calibration readings of each accelerometer.
+
+    Returns
+    -------
+    numpy.ndarray
+        Shape (2,): the offset of each accelerometer, m/s².
+
+    Examples
+    --------
+    >>> accel = np.zeros(2, ACCEL_DTYPE)
+    >>> accel["bias"], accel["full_range"] = (0.25, -0.5), np.inf
+    >>> calibration_offsets(accel, np.zeros(2), 0, np.array([10, 0]))
+    array([0.25, 0.  ])
+    """
+    offsets = np.zeros(2)
+    for i in range(2):
+        n = n_cal[i]
+        if n <= 0:
+            continue
+        a = accel[i]
+        key = stream_key(seed, CAL_DRIVE + i)
+        total = 0.0
+        for j in range(n):
+            noise = sigma[i] * standard_normal(key, j)
+            total += read_accelerometer(0.0, noise, a.bias, a.scale, a.lsb, a.full_range)
+        offsets[i] = total / n
+    return offsets
+
+
+def build(params: SensorParams, controller_rate: float, duration: float) -> SensorModel:
+    """The sensor model for a run at ``controller_rate`` Hz.
+
+    The noise is not drawn here: the record holds one key per accelerometer
+    (:mod:`scanvib.rig.noise`, streams :data:`~scanvib.rig.noise.SCAN_DRIVE`
+    and :data:`~scanvib.rig.noise.SCAN_HEAD` of ``params.seed``) and the kernel
+    draws each sample with :func:`accel_noise` when it is due, so the memory
+    does not grow with the run. The standstill calibration
+    (:func:`calibration_offsets`) uses streams
+    :data:`~scanvib.rig.noise.CAL_DRIVE` and :data:`~scanvib.rig.noise.CAL_HEAD`.
+    The same seed gives the same readings. With ``params.enabled`` false the
+    measurements are ideal (:func:`ideal`).
+
+    Parameters
+    ----------
+    params : SensorParams
+        The sensor settings; ``params.seed`` must be ≤ 2⁶³ - 1.
+    controller_rate : float
+        Controller sample rate, Hz (the rate of an accelerometer set to 0 Hz).
+    duration : float
+        Length of the scan, s. Kept for compatibility: nothing is allocated
+        per sample any more, so the model does not depend on it.
+
+    Returns
+    -------
+    SensorModel
+        The record the compiled kernel takes.
+
+    Raises
+    ------
+    ParameterError
+        If ``params.seed`` is above 2⁶³ - 1.
+
+    Examples
+    --------
+    >>> from scanvib.config.params import MEMS_SENSORS
+    >>> a = build(MEMS_SENSORS, 1000.0, 1.0)
+    >>> b = build(MEMS_SENSORS, 1000.0, 3600.0)
+    >>> bool((a.keys == b.keys).all() and (a.offsets == b.offsets).all())
+    True
+    """
+    del duration  # the noise is drawn on demand
     if not params.enabled:
         return ideal()
+    if not 0 <= params.seed <= MAX_SEED:
+        raise ParameterError(
+            f"sensors.seed = {params.seed!r} is out of range; allowed: an integer "
+            f">= 0 and <= {MAX_SEED} (2**63 - 1)"
+        )
     rates = sensor_rates(params, controller_rate)
     densities = (params.drive_acc_noise, params.head_acc_noise)
-    streams = [np.random.default_rng(s) for s in np.random.SeedSequence(params.seed).spawn(2)]
-    n_cal = [round(params.calibration_time * r) if params.calibrate_bias else 0 for r in rates]
-    n_run = [math.ceil(duration * r) + 2 for r in rates]
-    n_max = max(n_run)
-    cal_noise, noise = [], np.zeros((2, n_max))
-    for i, (rng, rate, density) in enumerate(zip(streams, rates, densities, strict=True)):
-        sigma = noise_std(density, rate)
-        cal_noise.append(rng.standard_normal(n_cal[i]) * sigma)
-        noise[i, : n_run[i]] = rng.standard_normal(n_run[i]) * sigma
+    sigma = np.array([noise_std(d, r) for d, r in zip(densities, rates, strict=True)])
+    keys = np.array(
+        [stream_key(params.seed, SCAN_DRIVE), stream_key(params.seed, SCAN_HEAD)],
+        dtype=np.uint64,
+    )
     accel = np.zeros(2, ACCEL_DTYPE)
     accel[DRIVE] = (
         params.drive_acc_bias,
@@ -141,34 +280,35 @@ def build(params: SensorParams, controller_rate: float, duration: float) -> Sens
         params.head_acc_range,
         1.0 / rates[1] if params.head_acc_rate else 0.0,
     )
-    offsets = calibrate(accel, cal_noise) if params.calibrate_bias else np.zeros(2)
+    counts = [round(params.calibration_time * r) if params.calibrate_bias else 0 for r in rates]
+    offsets = calibration_offsets(accel, sigma, params.seed, np.array(counts, dtype=np.int64))
     return SensorModel(
         enabled=bool(params.enabled),
         accel=accel,
-        noise=noise,
+        keys=keys,
+        sigma=sigma,
         encoder_resolution=float(params.encoder_resolution),
         offsets=offsets,
     )
 
 
-def calibrate(accel: np.ndarray, cal_noise: list[np.ndarray]) -> np.ndarray:
-    """Offsets estimated at standstill: the mean reading with zero true acceleration.
-
-    ``accel`` holds the accelerometers' constants (:data:`ACCEL_DTYPE`),
-    ``cal_noise`` each one's noise samples during the calibration, m/s².
-    """
-    offsets = np.zeros(2)
-    for i in (DRIVE, HEAD):
-        a = accel[i]
-        bias, scale, lsb, full_range = a["bias"], a["scale"], a["lsb"], a["full_range"]
-        readings = [read_accelerometer(0.0, n, bias, scale, lsb, full_range) for n in cal_noise[i]]
-        offsets[i] = float(np.mean(readings)) if readings else 0.0
-    return offsets
-
-
 def ideal() -> SensorModel:
-    """Perfect measurements."""
-    return SensorModel(False, np.zeros(2, ACCEL_DTYPE), np.zeros((2, 1)), 0.0, np.zeros(2))
+    """Perfect measurements: no noise (keys and sigma 0), no offsets.
+
+    Examples
+    --------
+    >>> model = ideal()
+    >>> model.enabled, model.keys.tolist(), model.sigma.tolist()
+    (False, [0, 0], [0.0, 0.0])
+    """
+    return SensorModel(
+        enabled=False,
+        accel=np.zeros(2, ACCEL_DTYPE),
+        keys=np.zeros(2, np.uint64),
+        sigma=np.zeros(2),
+        encoder_resolution=0.0,
+        offsets=np.zeros(2),
+    )
 
 
 def clip_levels(params: SensorParams) -> np.ndarray:

@@ -89,7 +89,7 @@ class SurfaceTable(NamedTuple):
         return self.x0 + self.dx * np.arange(self.accel.shape[0])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # hot: at every stage of every step
 def lookup(x: float, x0: float, dx: float, values: np.ndarray) -> float:
     """Linear interpolation of ``values`` on the uniform grid x0 + i·dx.
 

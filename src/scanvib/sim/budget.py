@@ -52,9 +52,10 @@ __all__ = [
 FLOAT_BYTES = 8
 #: Pessimistic wall time of one RK4 step of the continuous loop, s.
 SECONDS_PER_RK4_STEP = 3e-7
-#: Pessimistic wall time of one RK4 sub-step of the sampled (rig) loop, s (measured: about
-#: 0.7 µs on a quiet 2-core machine, 2.9 µs with it loaded by other jobs, 600 s mems run).
-SECONDS_PER_SAMPLED_STEP = 2e-6
+#: Pessimistic wall time of one RK4 sub-step of the sampled (rig) loop, s (measured on the
+#: 2-core machine with metrics streamed: about 0.2 µs quiet, 0.6 µs with it loaded by other
+#: jobs, 3 s mems runs on a random plate).
+SECONDS_PER_SAMPLED_STEP = 1e-6
 _DEFAULT_TIME_LIMIT = 24 * 3600.0
 
 
@@ -139,8 +140,12 @@ def check_cost(what: str, *, nbytes: float = 0.0, seconds: float = 0.0, allowed:
         )
 
 
-def _component_costs(config: Any) -> list[tuple[str, float, float, str]]:
-    """(what, bytes, seconds, allowed) of each part of one run of ``config``."""
+def _component_costs(config: Any, trajectory: bool = True) -> list[tuple[str, float, float, str]]:
+    """(what, bytes, seconds, allowed) of each part of one run of ``config``.
+
+    ``trajectory`` false: the run's rows are streamed into its metrics, not
+    kept (a batch's metrics-only runs); its memory is then a few kB.
+    """
     sim, ctrl, sens, scan = config.simulation, config.controller, config.sensors, config.scan
     row = 12 * FLOAT_BYTES  # one output row (scanvib.model.loop.COLUMNS)
     parts: list[tuple[str, float, float, str]] = []
@@ -167,15 +172,14 @@ def _component_costs(config: Any) -> list[tuple[str, float, float, str]]:
                 f"simulation.duration = {sim.duration:g} s at simulation.dt = {sim.dt:g} s "
                 f"({rows:.3g} steps)"
             )
-        parts.append(
-            (step_text, rows * (row + 1) + kept * (row + 1), rows * SECONDS_PER_SAMPLED_STEP, fix)
-        )
+        kept_bytes = kept * (row + 1) if trajectory else 0.0
+        parts.append((step_text, kept_bytes, rows * SECONDS_PER_SAMPLED_STEP, fix))
         parts.append(
             (
                 f"controller.sample_rate = {ctrl.sample_rate:g} Hz over simulation.duration = "
                 f"{sim.duration:g} s ({n:.3g} samples)",
-                n * 6 * FLOAT_BYTES * 2,
-                n * 2e-6,
+                n * 6 * FLOAT_BYTES if trajectory else 0.0,  # the per-sample record
+                n * 1e-6,
                 "a lower controller.sample_rate or a shorter simulation.duration",
             )
         )
@@ -183,11 +187,11 @@ def _component_costs(config: Any) -> list[tuple[str, float, float, str]]:
             for name in ("drive_acc_rate", "head_acc_rate"):
                 rate = getattr(sens, name) or ctrl.sample_rate
                 readings = sim.duration * rate + sens.calibration_time * rate + 4.0
-                parts.append(
+                parts.append(  # noise is drawn per reading (scanvib.rig.noise): time, no memory
                     (
                         f"sensors.{name} = {rate:g} Hz over simulation.duration = "
                         f"{sim.duration:g} s ({readings:.3g} readings)",
-                        readings * FLOAT_BYTES * 3,
+                        0.0,
                         readings * 5e-8,
                         f"a lower sensors.{name}",
                     )
@@ -211,11 +215,12 @@ def _component_costs(config: Any) -> list[tuple[str, float, float, str]]:
         kept = steps / sim.save_every + 2.0
         factor = 3.0 if sim.solver == "reference" else 1.0
         seconds = steps * SECONDS_PER_RK4_STEP * (30.0 if sim.solver == "reference" else 1.0)
-        parts.append((step_text, kept * row * factor, seconds, fix + " (or a larger save_every)"))
+        kept_bytes = kept * row * factor if trajectory else 0.0
+        parts.append((step_text, kept_bytes, seconds, fix + " (or a larger save_every)"))
     return parts
 
 
-def run_cost(config: Any) -> tuple[float, float]:
+def run_cost(config: Any, *, trajectory: bool = True) -> tuple[float, float]:
     """Estimated peak memory (bytes) and compute time (s) of one simulation.
 
     The run is the one :func:`~scanvib.sim.simulate.simulate` would make.
@@ -223,18 +228,24 @@ def run_cost(config: Any) -> tuple[float, float]:
     Parameters
     ----------
     config : Config
-        The run (its trajectory is kept, as :func:`~scanvib.sim.simulate.simulate` keeps it).
+        The run.
+    trajectory : bool
+        Its trajectory is kept, as :func:`~scanvib.sim.simulate.simulate` keeps
+        it (default); false: only its metrics, as a batch computes them.
     """
-    parts = _component_costs(config)
+    parts = _component_costs(config, trajectory)
     return sum(p[1] for p in parts), sum(p[2] for p in parts)
 
 
-def check_run(config: Any, runs: int = 1, *, what: str | None = None) -> None:
+def check_run(
+    config: Any, runs: int = 1, *, what: str | None = None, trajectory: bool = True
+) -> None:
     """Refuse ``runs`` runs of ``config`` whose cost is over the limits (see :func:`check_cost`).
 
     The largest cost component of one run is named (its field and value); for
     several runs, ``what`` names what multiplies them (e.g. the grid; default
-    ``"N runs"``).
+    ``"N runs"``). ``trajectory`` false: the runs keep only their metrics
+    (:func:`run_cost`).
 
     Examples
     --------
@@ -248,7 +259,7 @@ def check_run(config: Any, runs: int = 1, *, what: str | None = None) -> None:
     ...     print(str(e)[:60])
     simulation.duration = 1e+09 s at simulation.dt = 0.0001 s (1
     """
-    parts = _component_costs(config)
+    parts = _component_costs(config, trajectory)
     total_bytes = sum(p[1] for p in parts)
     total_seconds = sum(p[2] for p in parts)
     if runs > 1:

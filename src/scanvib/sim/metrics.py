@@ -3,7 +3,8 @@
 The scan window runs from ``simulation.window_start`` to the end of the run;
 vibration is measured there, on the relative acceleration x̃̈_s, because in
 steady scanning x̃_s may sit anywhere inside the dead band (docs/model.md,
-"Vibration is not offset").
+"Vibration is not offset"). Its tail is the last third of the window, from
+``window_start + (2/3)(t_end - window_start)`` (:class:`MetricWindow`).
 
 ============================ ======= ==========================================
 metric                        unit    definition
@@ -18,53 +19,72 @@ metric                        unit    definition
                                       for good (``None``: not settled)
 ``u_max``                     —       max |u| over the whole run
 ``u_energy``                  —·s     ∫u² dt over the whole run (trapezoid)
+``vib_rms_tail``              m/s²    RMS of x̃̈_s over the window's tail
+``speed_error_rms``           m/s     RMS of ẋ_t - v_td over the window
 ============================ ======= ==========================================
 
 All metrics are taken on the output samples (every ``save_every``-th step).
-An empty scan window (possible only with a coarse ``save_every``) gives NaN
-for ``vib_rms`` and ``vib_peak`` and 0 for ``rel_pos_pp_detrended``.
+An empty scan window (or tail) gives NaN for the RMS and peak metrics over it
+and 0 for ``rel_pos_pp_detrended``.
 
-One implementation for single runs and batches
-----------------------------------------------
-The maths lives in a few numba functions that consume one output row at a
-time: :func:`metrics_start`, :func:`metrics_add` and :func:`metrics_finish`.
-:func:`compute_metrics` feeds them the rows of a finished run; the batch
-kernel of :mod:`scanvib.sim.batch` feeds them each row as it is produced and
-never keeps the trajectory. Both therefore give the same bits.
+One implementation for single runs and batches, in bounded memory
+-----------------------------------------------------------------
+Numba functions consume one output row at a time: :func:`metrics_start`,
+then :func:`metrics_reserve` and :func:`metrics_add` per row, then
+:func:`metrics_finish`. :func:`compute_metrics` feeds them a finished run's
+rows; the batch kernel (:mod:`scanvib.sim.batch`) each row as it is made,
+never keeping the trajectory. Both give the same bits.
 
-Everything except the detrended peak-to-peak is a streaming reduction. That
-one needs the least-squares line before the residuals can be ranked, so the
-accumulator keeps the (t, x̃_s) samples of the scan window in a scratch
-buffer (16 bytes a sample: under 100 kB per thread for the paper run) and
-fits the line in two passes over it (centred sums, numerically stable).
-The alternative, a streaming fit plus a second integration to rank the
-residuals, would cost a full rerun of every simulation; the buffer is freed
-when the run finishes.
+Every metric is a streaming reduction. The detrended peak-to-peak needs the
+least-squares line before the residuals can be ranked; :mod:`scanvib.sim.line_fit`
+does it exactly in bounded memory (compensated sums for the line, the convex
+hulls of the points for the extreme residuals), so a run of any length is
+measured in a few kB.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
 
 from scanvib.model.loop import COLUMNS
+from scanvib.sim.line_fit import (
+    HULL_CAPACITY,
+    LINE_SLOTS,
+    Hull,
+    line_add,
+    line_hull_sizes,
+    line_ptp,
+    line_reserve,
+    new_hull,
+)
 from scanvib.sim.results import SimulationResult
 
 __all__ = [
+    "HULL_CAPACITY",
     "METRIC_NAMES",
     "N_ACC",
     "N_METRICS",
     "SETTLING_BAND",
+    "TAIL_FRACTION",
+    "Hull",
+    "MetricWindow",
     "compute_metrics",
     "detrended_peak_to_peak",
     "detrended_ptp",
+    "hull_sizes",
+    "make_window",
+    "metric_window",
     "metrics_add",
     "metrics_dict",
     "metrics_finish",
     "metrics_of_rows",
+    "metrics_reserve",
     "metrics_start",
+    "new_hull",
     "rms",
     "settle_step",
     "settling_time",
@@ -79,25 +99,122 @@ METRIC_NAMES = (
     "settling_time",
     "u_max",
     "u_energy",
+    "vib_rms_tail",
+    "speed_error_rms",
 )
 N_METRICS = len(METRIC_NAMES)
 
 #: Settling band, as a fraction of V_d.
 SETTLING_BAND = 0.02
 
+#: The window's tail starts this fraction of the window after its start.
+TAIL_FRACTION = 2.0 / 3.0
+
 _T, _VEL, _POS, _ACC, _U, _REF = (
     COLUMNS.index(name) for name in ("t", "drive_vel", "rel_pos", "rel_acc", "u", "ref_vel")
 )
 
-# Accumulator layout (one float vector per run).
+# Accumulator layout (one float vector per run); the line fit has its own slots from _LINE.
 _N, _T_PREV, _U2_PREV, _U_ENERGY, _U_MAX, _ERR_MAX, _VEL_LAST = 0, 1, 2, 3, 4, 5, 6
 _SETTLE, _PENDING, _N_WIN, _SUM_SQ, _PEAK = 7, 8, 9, 10, 11
-N_ACC = 12
+_N_TAIL, _SUM_SQ_TAIL, _SUM_SQ_ERR = 12, 13, 14
+_LINE = 15
+N_ACC = _LINE + LINE_SLOTS
+
+
+class MetricWindow(NamedTuple):
+    """Where the window metrics are taken (see :func:`metric_window`).
+
+    Attributes
+    ----------
+    start : float
+        Start of the scan window, in s.
+    tail_start : float
+        Start of the window's tail (its last third), in s.
+    speed : float
+        Final reference speed V_d, in m/s.
+    """
+
+    start: float
+    tail_start: float
+    speed: float
+
+
+def metric_window(window_start: float, t_end: float, speed: float) -> MetricWindow:
+    """The window of a run whose last output row is at ``t_end``.
+
+    Parameters
+    ----------
+    window_start, t_end : float
+        Start of the scan window and time of the run's last output row, in s.
+    speed : float
+        Final reference speed V_d, in m/s.
+
+    Returns
+    -------
+    MetricWindow
+        Same bits as :func:`make_window`, the kernels' twin.
+
+    Examples
+    --------
+    >>> metric_window(1.0, 4.0, 0.05)
+    MetricWindow(start=1.0, tail_start=3.0, speed=0.05)
+    """
+    start = float(window_start)
+    return MetricWindow(start, start + TAIL_FRACTION * (float(t_end) - start), float(speed))
+
+
+@njit(cache=True)
+def make_window(window_start: float, t_end: float, speed: float) -> MetricWindow:
+    """:func:`metric_window` for numba kernels (same arithmetic, same bits).
+
+    Examples
+    --------
+    >>> make_window(1.0, 4.0, 0.05) == metric_window(1.0, 4.0, 0.05)
+    True
+    """
+    return MetricWindow(window_start, window_start + TAIL_FRACTION * (t_end - window_start), speed)
+
+
+@njit(cache=True)
+def hull_sizes(acc: np.ndarray) -> tuple[int, int]:
+    """Points in use on the upper and the lower side of the run's :class:`Hull`.
+
+    Examples
+    --------
+    >>> hull_sizes(np.zeros(N_ACC))
+    (0, 0)
+    """
+    return line_hull_sizes(acc, _LINE)
+
+
+@njit(cache=True, inline="always")
+def metrics_reserve(acc: np.ndarray, hull: Hull) -> Hull:
+    """Room for one more window point: ``hull`` itself, or a copy with a full side doubled.
+
+    Call it before every :func:`metrics_add` and carry on with what it returns
+    (:func:`scanvib.sim.line_fit.line_reserve`).
+
+    Examples
+    --------
+    >>> acc = np.zeros(N_ACC)
+    >>> metrics_reserve(acc, new_hull()).upper.shape  # room left: the same capacity
+    (64, 2)
+    """
+    return line_reserve(acc, _LINE, hull)
 
 
 @njit(cache=True)
 def metrics_start(acc: np.ndarray) -> None:
-    """Reset an accumulator vector (length :data:`N_ACC`) for a new run."""
+    """Reset an accumulator vector (length :data:`N_ACC`) for a new run.
+
+    Examples
+    --------
+    >>> acc = np.ones(N_ACC)
+    >>> metrics_start(acc)
+    >>> float(acc.max())
+    0.0
+    """
     acc[:] = 0.0
 
 
@@ -134,14 +251,7 @@ def _rms(x: np.ndarray) -> float:
 
 
 @njit(cache=True, inline="always")  # hot: inlined at numba-IR level
-def metrics_add(
-    acc: np.ndarray,
-    row: np.ndarray,
-    window_start: float,
-    speed: float,
-    buf_t: np.ndarray,
-    buf_x: np.ndarray,
-) -> None:
+def metrics_add(acc: np.ndarray, row: np.ndarray, win: MetricWindow, hull: Hull) -> None:
     """Account for one output row (columns :data:`scanvib.model.loop.COLUMNS`).
 
     Parameters
@@ -150,17 +260,23 @@ def metrics_add(
         Accumulator from :func:`metrics_start`.
     row : numpy.ndarray
         One output sample; rows must arrive in time order.
-    window_start : float
-        Start of the scan window, in s.
-    speed : float
-        Final reference speed V_d, in m/s.
-    buf_t, buf_x : numpy.ndarray
-        Scratch for the window's t (s) and x̃_s (m), as long as the window.
+    win : MetricWindow
+        The run's window (s, s, m/s).
+    hull : Hull
+        What :func:`metrics_reserve` just returned for this row.
+
+    Examples
+    --------
+    >>> acc, row, win = np.zeros(N_ACC), np.zeros(len(COLUMNS)), metric_window(0.0, 1.0, 1.0)
+    >>> metrics_add(acc, row, win, metrics_reserve(acc, new_hull()))
+    >>> int(acc[0]), int(acc[9])  # rows seen, window rows seen
+    (1, 1)
     """
     t = row[_T]
     vel = row[_VEL]
     u = row[_U]
     u2 = u * u
+    err = vel - row[_REF]
     if acc[_N] == 0.0:
         acc[_SETTLE] = t
     else:
@@ -169,82 +285,100 @@ def metrics_add(
     acc[_T_PREV] = t
     acc[_U2_PREV] = u2
     acc[_U_MAX] = max(acc[_U_MAX], abs(u))
-    acc[_ERR_MAX] = max(acc[_ERR_MAX], abs(vel - row[_REF]))
+    acc[_ERR_MAX] = max(acc[_ERR_MAX], abs(err))
     acc[_VEL_LAST] = vel
-    settle_step(acc, t, vel, speed, SETTLING_BAND)
-    if t >= window_start:
-        k = int(acc[_N_WIN])
+    settle_step(acc, t, vel, win.speed, SETTLING_BAND)
+    if t >= win.start:
         a = row[_ACC]
         acc[_SUM_SQ] += a * a  # same order of summation as _rms
         acc[_PEAK] = max(acc[_PEAK], abs(a))
-        buf_t[k] = t
-        buf_x[k] = row[_POS]
-        acc[_N_WIN] = k + 1
+        acc[_SUM_SQ_ERR] += err * err
+        if t >= win.tail_start:
+            acc[_N_TAIL] += 1.0
+            acc[_SUM_SQ_TAIL] += a * a
+        acc[_N_WIN] += 1.0
+        line_add(acc, _LINE, t, row[_POS], hull)
 
 
 @njit(cache=True)
-def detrended_ptp(t: np.ndarray, x: np.ndarray, n: int) -> float:
-    """Peak-to-peak of ``x[:n]`` after removing its least-squares line in ``t[:n]``."""
-    if n < 2:
-        return 0.0
-    t_mean = 0.0
-    x_mean = 0.0
-    for i in range(n):
-        t_mean += t[i]
-        x_mean += x[i]
-    t_mean /= n
-    x_mean /= n
-    s_tt = 0.0
-    s_tx = 0.0
-    for i in range(n):
-        dt = t[i] - t_mean
-        s_tt += dt * dt
-        s_tx += dt * (x[i] - x_mean)
-    slope = s_tx / s_tt if s_tt > 0.0 else 0.0
-    lo = math.inf
-    hi = -math.inf
-    for i in range(n):
-        r = (x[i] - x_mean) - slope * (t[i] - t_mean)
-        lo = min(lo, r)
-        hi = max(hi, r)
-    return hi - lo
-
-
-@njit(cache=True)
-def metrics_finish(
-    acc: np.ndarray, speed: float, buf_t: np.ndarray, buf_x: np.ndarray, out: np.ndarray
-) -> None:
+def metrics_finish(acc: np.ndarray, win: MetricWindow, hull: Hull, out: np.ndarray) -> None:
     """Write the metrics, in :data:`METRIC_NAMES` order, into ``out``.
 
     ``settling_time`` is NaN when the run has not settled.
+
+    Examples
+    --------
+    >>> acc, out = np.zeros(N_ACC), np.empty(N_METRICS)
+    >>> metrics_finish(acc, metric_window(0.0, 1.0, 1.0), new_hull(), out)  # no rows
+    >>> float(out[0]), float(out[2]), float(out[3])
+    (nan, 0.0, -1.0)
     """
-    n_win = int(acc[_N_WIN])
+    n_win = acc[_N_WIN]
     out[0] = math.sqrt(acc[_SUM_SQ] / n_win) if n_win > 0 else math.nan
     out[1] = acc[_PEAK] if n_win > 0 else math.nan
-    out[2] = detrended_ptp(buf_t, buf_x, n_win)
-    out[3] = acc[_VEL_LAST] - speed
+    out[2] = line_ptp(acc, _LINE, hull)
+    out[3] = acc[_VEL_LAST] - win.speed
     out[4] = acc[_ERR_MAX]
     out[5] = math.nan if acc[_PENDING] != 0.0 else acc[_SETTLE]
     out[6] = acc[_U_MAX]
     out[7] = acc[_U_ENERGY]
+    n_tail = acc[_N_TAIL]
+    out[8] = math.sqrt(acc[_SUM_SQ_TAIL] / n_tail) if n_tail > 0 else math.nan
+    out[9] = math.sqrt(acc[_SUM_SQ_ERR] / n_win) if n_win > 0 else math.nan
 
 
 @njit(cache=True)
-def metrics_of_rows(data: np.ndarray, window_start: float, speed: float) -> np.ndarray:
-    """The metrics vector of a run given all its output rows, shape (n, N_OUT)."""
+def metrics_of_rows(data: np.ndarray, win: MetricWindow) -> np.ndarray:
+    """The metrics vector of a run given all its output rows, shape (n, N_OUT).
+
+    Examples
+    --------
+    >>> rows = np.zeros((4, len(COLUMNS)))
+    >>> rows[:, 0] = [0.0, 1.0, 2.0, 3.0]
+    >>> rows[:, COLUMNS.index("rel_acc")] = [9.0, 2.0, -2.0, 1.0]
+    >>> out = metrics_of_rows(rows, metric_window(1.0, 3.0, 0.0))
+    >>> float(out[0]), float(out[8])  # RMS over [1, 3] s, and over the tail [7/3, 3] s
+    (1.7320508075688772, 1.0)
+    """
     acc = np.empty(N_ACC)
-    buf_t = np.empty(data.shape[0])
-    buf_x = np.empty(data.shape[0])
     out = np.empty(N_METRICS)
+    hull = new_hull()
     metrics_start(acc)
     for i in range(data.shape[0]):
-        metrics_add(acc, data[i], window_start, speed, buf_t, buf_x)
-    metrics_finish(acc, speed, buf_t, buf_x, out)
+        hull = metrics_reserve(acc, hull)
+        metrics_add(acc, data[i], win, hull)
+    metrics_finish(acc, win, hull, out)
     return out
 
 
+@njit(cache=True)
+def detrended_ptp(t: np.ndarray, x: np.ndarray, n: int) -> float:
+    """Peak-to-peak of ``x[:n]`` after removing its least-squares line in ``t[:n]``.
+
+    ``t[:n]`` must be non-decreasing; the same hull path as :func:`metrics_add`.
+
+    Examples
+    --------
+    >>> float(detrended_ptp(np.arange(4.0), np.array([0.0, 2.0, 2.0, 0.0]), 4))
+    2.0
+    """
+    acc = np.zeros(LINE_SLOTS)
+    hull = new_hull()
+    for i in range(n):
+        hull = line_reserve(acc, 0, hull)
+        line_add(acc, 0, t[i], x[i], hull)
+    return line_ptp(acc, 0, hull)
+
+
 def metrics_dict(values: np.ndarray) -> dict[str, float | None]:
-    """Metric name → value from a metrics vector (NaN settling time → ``None``)."""
+    """Metric name → value from a metrics vector (NaN settling time → ``None``).
+
+    Examples
+    --------
+    >>> m = metrics_dict(np.arange(float(N_METRICS)))
+    >>> m["vib_rms"], m["speed_error_rms"]
+    (0.0, 9.0)
+    """
     out: dict[str, float | None] = {k: float(v) for k, v in zip(METRIC_NAMES, values, strict=True)}
     if math.isnan(out["settling_time"]):  # type: ignore[arg-type]
         out["settling_time"] = None
@@ -265,14 +399,21 @@ def rms(x: np.ndarray) -> float:
 def detrended_peak_to_peak(t: np.ndarray, x: np.ndarray) -> float:
     """Peak-to-peak of ``x`` after removing its least-squares line in ``t``.
 
+    Samples may come in any order (they are sorted by t first). NaN if any
+    sample is not finite; 0 for fewer than 2 samples.
+
     Examples
     --------
     >>> t = np.linspace(0.0, 1.0, 5)
     >>> round(detrended_peak_to_peak(t, 2.0 * t + np.array([0.0, 1.0, 0.0, 1.0, 0.0])), 12)
     1.0
     """
-    t = np.ascontiguousarray(t, dtype=float)
-    return float(detrended_ptp(t, np.ascontiguousarray(x, dtype=float), t.size))
+    t = np.ascontiguousarray(t, dtype=float).ravel()
+    x = np.ascontiguousarray(x, dtype=float).ravel()
+    if t.size > 1 and not bool(np.all(t[1:] > t[:-1])):
+        order = np.lexsort((x, t))
+        t, x = t[order], x[order]
+    return float(detrended_ptp(t, x, t.size))
 
 
 def settling_time(t: np.ndarray, v: np.ndarray, target: float, band: float) -> float | None:
@@ -296,7 +437,7 @@ def compute_metrics(result: SimulationResult) -> dict[str, float | None]:
     Parameters
     ----------
     result : SimulationResult
-        A finished run.
+        A finished run; its last row's time ends the window.
 
     Returns
     -------
@@ -314,5 +455,7 @@ def compute_metrics(result: SimulationResult) -> dict[str, float | None]:
     """
     config = result.config
     data = np.ascontiguousarray(result.data, dtype=float)
-    values = metrics_of_rows(data, config.simulation.window_start, config.reference.speed)
+    start = config.simulation.window_start
+    t_end = float(data[-1, _T]) if data.shape[0] > 0 else start
+    values = metrics_of_rows(data, metric_window(start, t_end, config.reference.speed))
     return metrics_dict(values)

@@ -223,12 +223,28 @@ def step_refusal(dt: float, poles: np.ndarray, step: float, what: str) -> RunRef
 def substep_refusal(
     config: Config, period: float, plant_poles: np.ndarray | None = None
 ) -> RunRefusedError | None:
-    """:func:`step_refusal` for the plant's RK4 sub-steps of a sampled run at ``period`` s."""
+    """:func:`step_refusal` for the plant's RK4 sub-steps of a sampled run at ``period`` s.
 
+    Also refused: an accelerometer that samples faster than the sub-steps. The
+    kernel reads a sensor at most once per sub-step, so its readings would
+    come at the sub-step rate with the noise of the faster rate.
+    """
+    dt = config.simulation.dt
+    substep = period / substeps(period, dt)
+    if config.sensors.enabled:
+        for name in ("drive_acc_rate", "head_acc_rate"):
+            rate = getattr(config.sensors, name)
+            if rate * substep > 1.0 + 1e-9:
+                return RunRefusedError(
+                    f"sensors.{name} = {rate:g} Hz is faster than the plant's RK4 sub-steps "
+                    f"({1.0 / substep:g} per s at simulation.dt = {dt:g} s), so its samples "
+                    f"cannot be taken; allowed: <= {1.0 / substep:g} Hz (or a smaller "
+                    "simulation.dt)",
+                    STEP,
+                )
     if plant_poles is None:
         plant_poles = loop_poles(config)[2]
-    dt = config.simulation.dt
-    return step_refusal(dt, plant_poles, period / substeps(period, dt), "the plant")
+    return step_refusal(dt, plant_poles, substep, "the plant")
 
 
 @njit(cache=True)

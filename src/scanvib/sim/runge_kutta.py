@@ -118,6 +118,7 @@ def rk_step(
     work: np.ndarray,
     bound: float,
     n: int,
+    k1_ready: bool = False,
 ) -> bool:
     """Advance ``y`` in place by one step ``h`` of the explicit method ``tableau``.
 
@@ -141,6 +142,9 @@ def rk_step(
         The number of states, ``y.size``: pass the caller's module constant
         (``N_STATES``), so that the loops over the states compile to their
         fixed length (unrolled, as fast as the textbook form).
+    k1_ready : bool
+        ``work[0]`` already holds f(y) (the caller evaluated it at this state and
+        input for its own outputs): the first stage is not evaluated again.
 
     Returns
     -------
@@ -165,7 +169,8 @@ def rk_step(
     A, b = tableau.A, tableau.b
     stages = b.size
     stage = work[stages]
-    f(y, args, work[0])
+    if not k1_ready:
+        f(y, args, work[0])
     for i in range(1, stages):
         for m in range(n):
             acc = y[m]

@@ -1,7 +1,10 @@
 """One benchmark harness: the paper's controller against what engineers use instead.
 
-Every method is a :class:`~scanvib.discrete.sampled.DiscreteDesign` run by
-:func:`scanvib.sim.hybrid.run_design` on the same plant, sampled at the same rate
+Every method is a :class:`~scanvib.discrete.sampled.DiscreteDesign` run on the
+same plant (all the methods of a scenario in one call of the batch kernel,
+:func:`scanvib.sim.batch.simulate_many` with ``designs`` and ``shapers``, which runs
+each as :func:`scanvib.sim.hybrid.run_design` does: :func:`run_cell` is that single
+run, :func:`run_cells` the batch), sampled at the same rate
 (``controller.sample_rate``; 1 kHz when the base configuration is continuous),
 with the same input limit ``actuator.u_max`` (and rate limit), the same sensors
 and the same noise and plate seeds within a scenario. Each method is tuned by
@@ -73,9 +76,10 @@ from scanvib.discrete.sampled import (
 )
 from scanvib.discrete.shapers import Shaper
 from scanvib.discrete.shapers import design as design_shaper
-from scanvib.errors import ParameterError, SimulationError
+from scanvib.errors import DIVERGED, ParameterError, SimulationError, diverged
 from scanvib.io.progress import ProgressOption, steps
 from scanvib.rig.scan import job_duration, speed_command
+from scanvib.sim.batch import simulate_many
 from scanvib.sim.hybrid import run_design
 from scanvib.sim.metrics import METRIC_NAMES, SETTLING_BAND, compute_metrics, rms
 from scanvib.sim.simulate import SimulationResult
@@ -102,6 +106,7 @@ __all__ = [
     "method_config",
     "raster_tail",
     "run_cell",
+    "run_cells",
     "run_compare",
     "sampled_base",
     "scenarios",
@@ -349,15 +354,58 @@ def vib_rms_end(result: SimulationResult) -> float:
     return rms(result["rel_acc"][late])
 
 
+def _failed(cell: Cell, message: str) -> Outcome:
+    nan = dict.fromkeys((*METRIC_NAMES, *EXTRA_NAMES), math.nan)
+    return Outcome(cell, None, nan | {"finish_time": None}, message)
+
+
+def _finished(cell: Cell, result: SimulationResult, metrics: dict[str, float | None]) -> Outcome:
+    extra = {"finish_time": finish_time(result, cell.scenario), "vib_rms_end": vib_rms_end(result)}
+    return Outcome(cell, result, metrics | extra, "ok")
+
+
 def run_cell(cell: Cell) -> Outcome:
-    """Simulate one cell; a diverging run gives NaN metrics and its message."""
+    """Simulate one cell on its own (:func:`~scanvib.sim.hybrid.run_design`); a diverging
+    run gives NaN metrics and its message. :func:`run_cells` gives the same, batched."""
     try:
         result = run_design(cell.config, cell.design, cell.command)
     except SimulationError as exc:
-        nan = dict.fromkeys((*METRIC_NAMES, *EXTRA_NAMES), math.nan)
-        return Outcome(cell, None, nan | {"finish_time": None}, str(exc))
-    extra = {"finish_time": finish_time(result, cell.scenario), "vib_rms_end": vib_rms_end(result)}
-    return Outcome(cell, result, compute_metrics(result) | extra, "ok")
+        return _failed(cell, str(exc))
+    return _finished(cell, result, compute_metrics(result))
+
+
+def _status(text: str, reason: int, time: float) -> str:
+    """A failed run's message as :func:`run_cell` gives it (the exception's text)."""
+    return str(diverged(float(time))) if reason == DIVERGED else text.split(": ", 1)[-1]
+
+
+def run_cells(cells: list[Cell], threads: int | None = None) -> list[Outcome]:
+    """Simulate ``cells`` in one call of :func:`scanvib.sim.batch.simulate_many`.
+
+    Each run is the cell's plant under its design, the speed command shaped
+    by its shaper, as :func:`run_cell`; the trajectories are kept (finish time,
+    ``vib_rms_end``, the figures). ``threads``: numba threads (default: all).
+
+    Examples
+    --------
+    >>> base = PRESETS["paper"].with_values("simulation", duration=0.5, window_start=0.2)
+    >>> step = scenarios(base)[0]
+    >>> [o.status for o in run_cells([build_cell(step, m) for m in ("paper", "pi_zvd")])]
+    ['ok', 'ok']
+    """
+    designs, shapers = [c.design for c in cells], [c.shaper for c in cells]
+    batch = simulate_many([c.config for c in cells], True, designs=designs, shapers=shapers,
+                          threads=threads)  # fmt: skip
+    rows, failure, reason = batch.trajectories, batch.failure, batch.reason
+    assert rows is not None and failure is not None and reason is not None
+    out = []
+    for i, cell in enumerate(cells):
+        if batch.failed[i]:
+            out.append(_failed(cell, _status(failure[i], int(reason[i]), batch.diverged_at[i])))
+        else:
+            result = SimulationResult(config=cell.config, data=rows[i])
+            out.append(_finished(cell, result, batch.run_metrics(i)))
+    return out
 
 
 @dataclass(frozen=True)
@@ -437,8 +485,10 @@ def run_compare(
 ) -> Comparison:
     """Run every method (or ``methods``) on every scenario (or those named in ``only``).
 
+    Each scenario's cells run in one batch (:func:`run_cells`).
     ``progress``: a bar of the cells on standard error (:func:`scanvib.io.progress.steps`;
-    ``None`` draws it on a terminal only, a callable receives each cell's name instead).
+    ``None`` draws it on a terminal only, a callable receives each scenario's name and
+    its number of methods instead).
 
     Raises :class:`~scanvib.errors.ParameterError` for an unknown name or a
     scenario the base configuration cannot make.
@@ -447,9 +497,8 @@ def run_compare(
     outcomes: dict[str, dict[str, Outcome]] = {}
     with steps(len(chosen) * len(names), "compare", progress) as job:
         for scenario in chosen:
-            outcomes[scenario.name] = {}
-            for method in names:
-                job.begin(f"{scenario.name}/{method}")
-                outcomes[scenario.name][method] = run_cell(build_cell(scenario, method))
-                job.done()
+            job.begin(f"{scenario.name} ({len(names)} methods)")
+            done = run_cells([build_cell(scenario, method) for method in names])
+            outcomes[scenario.name] = dict(zip(names, done, strict=True))
+            job.done(len(names))
     return Comparison(sampled_base(base), chosen, outcomes)

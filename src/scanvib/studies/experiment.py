@@ -6,6 +6,9 @@ the MEMS accelerometers (preset ``mems``), input saturation and a surface
 disturbance, against the velocity-matched passive input u = (c_t/b_t)·V_d.
 :func:`experiment_runs` lists the runs, :func:`run_experiment` simulates them
 and :func:`write_experiment` writes figures, CSV tables, ``params.json`` and ``report.md``.
+The runs go through the batch kernel (:func:`scanvib.sim.batch.simulate_many`, the
+same bits as :func:`~scanvib.sim.simulate.simulate`): the main runs in one call that
+keeps their trajectories, the seed spread in chunks of plates, metrics only.
 
 Defaults (:data:`EXPERIMENT_DEFAULTS`, each can be overridden): a ``random``
 plate with the surface defaults (10 µm RMS, 2 mm correlation length; being
@@ -27,10 +30,11 @@ from typing import Any
 import numpy as np
 
 from scanvib.config.params import Config, SensorParams
-from scanvib.errors import ParameterError
+from scanvib.errors import ParameterError, diverged
 from scanvib.io.files import prepare_dir, provenance, write_json, write_text
 from scanvib.io.progress import ProgressOption, Steps, steps
-from scanvib.sim.metrics import METRIC_NAMES, compute_metrics
+from scanvib.sim.batch import BatchResult, simulate_many
+from scanvib.sim.metrics import METRIC_NAMES
 from scanvib.sim.simulate import SimulationResult, simulate
 from scanvib.studies.paper import Run
 from scanvib.version import __version__
@@ -40,6 +44,7 @@ __all__ = [
     "EXPERIMENT_DEFAULTS",
     "EXTRA_NAMES",
     "PAIRS",
+    "PLATES_PER_CHUNK",
     "SEED_COLUMNS",
     "SPREAD_RUNS",
     "STUDY_SETS",
@@ -147,12 +152,19 @@ class Experiment:
     seeds: list[dict[str, float]]
 
 
-def _vib_rms(config: Config) -> float:
-    return float(compute_metrics(simulate(config))["vib_rms"] or math.nan)
+def _batch(configs: list[Config], keep: bool = False) -> BatchResult:
+    """``configs`` through the batch kernel; a failed run raises as :func:`simulate` does."""
+    batch = simulate_many(configs, keep_trajectories=keep)
+    for i in np.flatnonzero(batch.failed):
+        simulate(configs[i])  # the run's own exception, as a single run raises it
+        raise diverged(float(batch.diverged_at[i]))  # not reached: simulate raised
+    return batch
 
 
 #: Runs of each further plate of :func:`seed_spread` (controlled, passive, controlled_ideal).
 SPREAD_RUNS = 3
+#: Plates of :func:`seed_spread` per call of the batch kernel (one step of the progress bar).
+PLATES_PER_CHUNK = 8
 
 
 def seed_spread(
@@ -161,24 +173,28 @@ def seed_spread(
     """The reduction on ``count`` plates: seeds base + k for the surface and the sensors.
 
     ``first`` holds the vib_rms values of k = 0 (the main runs), which are not rerun;
-    ``job`` (:func:`scanvib.io.progress.steps`) counts the runs of the other plates.
+    the other plates go through the batch kernel, :data:`PLATES_PER_CHUNK` at a time;
+    ``job`` (:func:`scanvib.io.progress.steps`) counts their runs chunk by chunk.
     """
-    rows = []
-
-    def vib_rms(run: Run, k: int) -> float:
-        if job is not None:
-            job.begin(f"{run.name} (plate {k + 1} of {count})")
-        value = _vib_rms(run.config)
-        if job is not None:
-            job.done()
-        return value
-
+    plates = []
     for k in range(count):
         cfg = base.with_values("surface", seed=base.surface.seed + k)
         cfg = cfg.with_values("sensors", seed=base.sensors.seed + k)
+        plates.append(cfg)
+    vibs = [first]
+    for lo in range(1, count, PLATES_PER_CHUNK):
+        chunk = plates[lo : lo + PLATES_PER_CHUNK]
+        runs = [experiment_runs(cfg)[:SPREAD_RUNS] for cfg in chunk]  # controlled, passive, ideal
+        if job is not None:
+            job.begin(f"seed spread: plates {lo + 1}–{lo + len(chunk)} of {count}")
+        vib = _batch([r.config for plate in runs for r in plate]).column("vib_rms")
+        names = [r.name for r in runs[0]]
+        vibs += [dict(zip(names, map(float, v), strict=True)) for v in vib.reshape(-1, SPREAD_RUNS)]
+        if job is not None:
+            job.done(vib.size)
+    rows = []
+    for cfg, vib in zip(plates, vibs, strict=True):
         seeds = (cfg.surface.seed, cfg.sensors.seed)
-        runs = experiment_runs(cfg)[:SPREAD_RUNS]  # controlled, passive, controlled_ideal
-        vib = first if k == 0 else {r.name: vib_rms(r, k) for r in runs}
         vp, vc, vi = (vib[n] for n in ("passive", "controlled", "controlled_ideal"))
         dbs = (reduction_db(vp, vc), reduction_db(vp, vi))
         rows.append(dict(zip(SEED_COLUMNS, (*seeds, vp, vc, vi, *dbs), strict=True)))
@@ -223,7 +239,8 @@ def run_experiment(
 
     ``progress``: a bar of all runs on standard error (:func:`scanvib.io.progress.steps`;
     ``None`` on a terminal outside CI, ``True``/``False`` forced); a callable instead
-    receives each run's name, then ``seed spread (N plates)``.
+    receives ``7 main runs``, then each chunk of the seed spread
+    (``seed spread: plates 2–9 of N``).
 
     Raises :class:`~scanvib.errors.SimulationError` if a run diverges.
     """
@@ -233,21 +250,22 @@ def run_experiment(
     metrics: dict[str, dict[str, float | None]] = {}
     total = len(runs) + SPREAD_RUNS * (seeds - 1)
     with steps(total, "experiment", progress) as job:
-        for run in runs:
-            job.begin(run.name)
-            result = results[run.name] = simulate(run.config)
+        job.begin(f"{len(runs)} main runs")
+        batch = _batch([run.config for run in runs], keep=True)
+        assert batch.trajectories is not None
+        for i, run in enumerate(runs):
+            result = SimulationResult(config=run.config, data=batch.trajectories[i])
+            results[run.name] = result
             metrics[run.name] = (
-                compute_metrics(result) | extra_metrics(result) | {"reduction_db": None}
+                batch.run_metrics(i) | extra_metrics(result) | {"reduction_db": None}
             )
-            job.done()
+        job.done(len(runs))
         for _, ctrl, pas in PAIRS:
             vp, vc = metrics[pas]["vib_rms"], metrics[ctrl]["vib_rms"]
             assert vp is not None and vc is not None
             metrics[ctrl]["reduction_db"] = reduction_db(vp, vc)
-        if callable(progress) and seeds > 1:
-            progress(f"seed spread ({seeds} plates)")
         first = {name: float(metrics[name]["vib_rms"] or math.nan) for name in results}
-        spread = seed_spread(base, seeds, first, None if callable(progress) else job)
+        spread = seed_spread(base, seeds, first, job)
     return Experiment(base, runs, results, metrics, spread)
 
 

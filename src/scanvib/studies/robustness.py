@@ -4,23 +4,26 @@ Each run multiplies every ratio of :data:`RATIOS` by its own factor, uniform
 in [1 − spread, 1 + spread], and draws a new sensor seed, while the
 controller stays designed on the nominal plant. ``simulate()`` of a perturbed
 configuration would redesign the controller (Eq. 17 divides by the b_t/m_t of
-its configuration) and hide a b_t/m_t mismatch, so :func:`simulate_mismatched`
-designs on the nominal configuration and passes that design to
-:func:`scanvib.sim.hybrid.simulate_sampled` with the perturbed plant; with no
-mismatch it equals ``simulate()`` bit for bit.
-The batch kernel of :mod:`scanvib.sim.batch` covers continuous controllers only,
-so the runs go one at a time, spread over processes. All draws are made up
-front from ``numpy.random.default_rng(seed)``: the table does not depend on
-the number of workers.
+its configuration) and hide a b_t/m_t mismatch, so every run is given the
+design of the nominal configuration (:func:`scanvib.discrete.sampled.design_discrete`)
+and run on the perturbed plant: :func:`simulate_mismatched` does one run
+through :func:`scanvib.sim.hybrid.simulate_sampled`, and the study runs all the
+draws through the batch kernel, :func:`scanvib.sim.batch.simulate_many` with
+``designs``, in chunks (numba threads; the progress bar counts the chunks, and an
+interrupt keeps the chunks that finished). Both give the same bits; with no
+mismatch they equal ``simulate()``. All draws are made up front from
+``numpy.random.default_rng(seed)``: the table depends neither on the number
+of threads nor on the chunks. Only metrics are kept, no trajectory.
 
 Stability criterion (see :func:`classify`). A run is **unstable** if
 
-1. it diverges (a state leaves ``simulation.divergence_bound``), or a metric
-   is not finite;
-2. its vibration grows: the RMS of x̃̈_s over the second half of the scan
-   window exceeds :data:`GROWTH_LIMIT` × the RMS over the first half *and*
-   the nominal run's vib_rms (a slow plant that is still accelerating into
-   the window rises from near zero to an ordinary level; that is not growth);
+1. it diverges (a state leaves ``simulation.divergence_bound``), or is
+   refused before it starts (an unstable sampled loop), or a metric is not finite;
+2. its vibration grows: ``vib_rms_tail``, the RMS of x̃̈_s over the last third
+   of the scan window, exceeds :data:`GROWTH_LIMIT` × the RMS over the first
+   two thirds (``vib_rms_head``, :func:`head_rms`) *and* the nominal run's
+   vib_rms (a slow plant that is still accelerating into the window rises from
+   near zero to an ordinary level; that is not growth);
 3. it oscillates far above the nominal plant: vib_rms > :data:`LEVEL_LIMIT` ×
    the nominal run's vib_rms. A loop that is unstable in the small is held
    by saturation and the dead zone in a limit cycle, which (1) and (2) miss.
@@ -30,55 +33,61 @@ ideal sensors, flat plate, no limits, loses stability between 3.0 × and 3.2 ×
 the design's b_t/m_t; with the defaults (MEMS, plate, u_max, 3 s) vib_rms rises
 smoothly towards that boundary (1.4 × the nominal at 2 ×, 2.8 × at 2.75 ×,
 4.0 × at 3 ×, saturated), so :data:`LEVEL_LIMIT` = 3 marks runs near it.
+
+The split of the window (:func:`window_counts`, :func:`head_rms`). The kernel
+gives vib_rms over the n_w rows of the window and vib_rms_tail over the n_3
+rows of its last third, t ≥ t_3 (:func:`scanvib.sim.metrics.metric_window`).
+The sums of squares are S_w = n_w·vib_rms² and S_3 = n_3·vib_rms_tail², so the
+RMS over the other n_w − n_3 rows is √((S_w − S_3)/(n_w − n_3)). The counts
+follow from the stepping alone: a sampled run has n = max(1, round(T/h))
+controller samples of period h, each of q = ceil(h/dt) RK4 sub-steps of
+τ = h/q; its rows are r·τ for r = 0, e, 2e, … < n·q (e = ``save_every``)
+and a last row at t_end = n·h. With k(s) the first r with r·τ ≥ s, the rows at
+or after s number ⌈n·q/e⌉ − ⌈k(s)/e⌉ (+ 1 for the last row if t_end ≥ s).
 """
 
 from __future__ import annotations
 
-import concurrent.futures
 import dataclasses
 import math
 import os
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from scanvib.config.params import Config, PlantParams
-from scanvib.discrete.sampled import design_discrete
+from scanvib.discrete.sampled import design_discrete, substeps
 from scanvib.errors import ParameterError, SimulationError
-from scanvib.io.files import csv_text, prepare_dir, provenance, write_json, write_text
 from scanvib.io.progress import ProgressOption, Steps, steps
+from scanvib.sim.batch import simulate_many
 from scanvib.sim.budget import check_cost, check_run, memory_limit, run_cost
 from scanvib.sim.hybrid import simulate_sampled
-from scanvib.sim.metrics import METRIC_NAMES, compute_metrics
+from scanvib.sim.metrics import METRIC_NAMES, compute_metrics, metric_window
 from scanvib.sim.simulate import SimulationResult, simulate
-from scanvib.studies.experiment import EXPERIMENT_DEFAULTS, extra_metrics
-from scanvib.version import __version__
+from scanvib.studies.experiment import EXPERIMENT_DEFAULTS
 
 __all__ = [
     "BYTES_PER_RUN",
+    "CHUNK_PER_THREAD",
     "COLUMNS",
     "GROWTH_LIMIT",
-    "HALVES",
-    "INTS",
     "LEVEL_LIMIT",
-    "PERCENTILES",
     "RATIOS",
     "ROBUSTNESS_DEFAULTS",
     "STUDY_SETS",
-    "WORST",
     "Robustness",
+    "WindowCounts",
     "check_options",
     "classify",
     "draw",
+    "head_rms",
     "perturbed_plant",
+    "run_draws",
     "run_one",
     "run_robustness",
     "simulate_mismatched",
-    "summary",
-    "window_halves",
-    "write_robustness",
+    "window_counts",
 ]
 
 #: The plant ratios that are perturbed.
@@ -95,13 +104,16 @@ ROBUSTNESS_DEFAULTS: dict[str, dict[str, Any]] = {
 STUDY_SETS: frozenset[str] = frozenset({"sensors.seed"})
 #: Default number of runs and relative spread (±30 %).
 DEFAULT_RUNS, DEFAULT_SPREAD = 300, 0.3
-#: Criterion 2: second-half over first-half RMS of x̃̈_s in the scan window.
+#: Criterion 2: vib_rms_tail (last third of the window) over vib_rms_head (first two thirds).
 GROWTH_LIMIT = 3.0
 #: Criterion 3: vib_rms over the nominal run's vib_rms.
 LEVEL_LIMIT = 3.0
-#: Percentiles reported, in %.
-PERCENTILES = (0.0, 5.0, 25.0, 50.0, 75.0, 95.0, 100.0)
+#: Runs per thread in one call of the batch kernel (one step of the progress bar).
+CHUNK_PER_THREAD = 8
 #: Columns of the run table (``runs.csv``); SI units, factors dimensionless.
+#: ``vib_rms_head``: RMS of x̃̈_s over the first two thirds of the window (m/s²);
+#: ``growth`` = vib_rms_tail / vib_rms_head; ``level`` = vib_rms and
+#: ``late_level`` = vib_rms_tail, both over the nominal run's vib_rms.
 COLUMNS = (
     "run",
     "sensor_seed",
@@ -109,19 +121,16 @@ COLUMNS = (
     *RATIOS,
     "diverged_at",
     *METRIC_NAMES,
-    "speed_error_mean",
-    "vib_rms_first_half",
-    "vib_rms_second_half",
+    "vib_rms_head",
     "growth",
     "level",
     "late_level",
     "stable",
 )
-HALVES = ("vib_rms_first_half", "vib_rms_second_half")
 
 
 #: Memory of one Monte Carlo run while the study is held: its draws, its row
-#: (a dict of :data:`COLUMNS`, then a row of the table), bytes.
+#: (a row of the table), bytes.
 BYTES_PER_RUN = 3000.0
 
 
@@ -194,28 +203,100 @@ def simulate_mismatched(
         return None, float(exc.time)
 
 
-def window_halves(result: SimulationResult) -> tuple[float, float]:
-    """RMS of x̃̈_s over the first and the second half of the scan window, m/s²."""
-    t, a = result.t, result["rel_acc"]
-    w0 = result.config.simulation.window_start
-    mid = 0.5 * (w0 + t[-1])
-    halves = (a[(t >= w0) & (t < mid)], a[t >= mid])
-    return tuple(math.sqrt(np.mean(h**2)) if h.size else math.nan for h in halves)  # type: ignore[return-value]
+class WindowCounts(NamedTuple):
+    """Output rows of a sampled run in its scan window and in the window's last third."""
+
+    window: int  #: rows with t ≥ ``simulation.window_start``
+    tail: int  #: rows with t ≥ the tail start of :func:`scanvib.sim.metrics.metric_window`
+
+
+def _rows_from(s: float, step: float, last: int, every: int, t_end: float) -> int:
+    """Rows r·step (r = 0, every, 2·every, … < last) and t_end at or after time s."""
+    k = max(0, math.ceil(s / step)) if math.isfinite(s / step) else 0
+    while k > 0 and (k - 1) * step >= s:  # the same products the kernel forms
+        k -= 1
+    while k < last and k * step < s:
+        k += 1
+    sub = -(-last // every) - (-(-k // every)) if k < last else 0
+    return sub + (1 if t_end >= s else 0)
+
+
+def window_counts(config: Config) -> WindowCounts:
+    """How many output rows of a sampled run of ``config`` fall in its scan window and tail.
+
+    Derived from ``simulation.duration``, ``dt``, ``save_every``, ``window_start``
+    and ``controller.sample_rate`` alone (module docstring), not from a run.
+
+    Examples
+    --------
+    >>> from scanvib.config.params import PRESETS
+    >>> cfg = PRESETS["mems"].with_values("simulation", duration=3.0, window_start=1.0)
+    >>> window_counts(cfg)  # rows at 0.1 ms: 20001 from t = 1 s, 6667 from t = 7/3 s
+    WindowCounts(window=20001, tail=6667)
+    """
+    sim = config.simulation
+    period = 1.0 / config.controller.sample_rate
+    n = max(1, round(sim.duration / period))
+    q = substeps(period, sim.dt)
+    step, last, t_end = period / q, n * q, n * period
+    win = metric_window(sim.window_start, t_end, config.reference.speed)
+    every = int(sim.save_every)
+    return WindowCounts(
+        _rows_from(win.start, step, last, every, t_end),
+        _rows_from(win.tail_start, step, last, every, t_end),
+    )
+
+
+def head_rms(vib_rms: Any, vib_rms_tail: Any, counts: WindowCounts) -> Any:
+    """RMS of x̃̈_s over the first two thirds of the scan window, m/s² (scalars or arrays).
+
+    From the window's and the tail's RMS and their row counts (module docstring);
+    NaN when the first two thirds hold no row.
+
+    Examples
+    --------
+    Rows 1, −1, then a tail of one row 5: the window RMS is √(27/3) = 3, the tail's 5.
+
+    >>> float(head_rms(3.0, 5.0, WindowCounts(window=3, tail=1)))  # √((1 + 1)/2)
+    1.0
+    """
+    n_head = counts.window - counts.tail
+    if n_head <= 0:
+        return np.full(np.shape(vib_rms), math.nan)[()]
+    s_head = np.square(vib_rms) * counts.window - np.square(vib_rms_tail) * counts.tail
+    return np.sqrt(np.maximum(s_head, 0.0) / n_head)
 
 
 def classify(diverged_at: Any, level: Any, growth: Any, late_level: Any) -> Any:
     """Stable (criterion of the module docstring)? Works on scalars and arrays.
 
-    ``level`` is vib_rms and ``late_level`` the second-half RMS, both over the
-    nominal vib_rms; ``growth`` is the second-half over the first-half RMS.
+    ``level`` is vib_rms and ``late_level`` vib_rms_tail, both over the nominal
+    vib_rms; ``growth`` is vib_rms_tail over vib_rms_head.
+
+    Examples
+    --------
+    >>> bool(classify(math.nan, 1.2, 1.1, 1.3)), bool(classify(0.0, 1.0, 1.0, 1.0))
+    (True, False)
     """
     finite = np.isfinite(level) & np.isfinite(growth) & np.isfinite(late_level)
     grows = (growth > GROWTH_LIMIT) & (late_level > 1.0)
     return ~np.isfinite(diverged_at) & finite & ~grows & (level <= LEVEL_LIMIT)
 
 
+def _fill(table: np.ndarray, factors: np.ndarray, seeds: np.ndarray, plants: list) -> None:
+    """The draw columns of ``table``: sensor seeds, factors and perturbed ratios."""
+    col = {c: table[:, i] for i, c in enumerate(COLUMNS)}  # views into the table
+    col["sensor_seed"][:] = seeds
+    for j, r in enumerate(RATIOS):
+        col[f"factor_{r}"][:] = factors[:, j]
+        col[r][:] = [getattr(p, r) for p in plants]
+
+
 def run_one(nominal: Config, factors: np.ndarray, sensor_seed: int) -> dict[str, float]:
-    """One Monte Carlo run: every column of :data:`COLUMNS` except run, level and stable."""
+    """One Monte Carlo run on its own (:func:`simulate_mismatched` and
+    :func:`~scanvib.sim.metrics.compute_metrics`): the columns of :data:`COLUMNS`
+    up to the metrics and ``vib_rms_head``. The study's batch path gives the same.
+    """
     plant = perturbed_plant(nominal.plant, factors)
     result, diverged_at = simulate_mismatched(
         nominal.with_values("sensors", seed=int(sensor_seed)), plant
@@ -223,41 +304,77 @@ def run_one(nominal: Config, factors: np.ndarray, sensor_seed: int) -> dict[str,
     row = {"sensor_seed": float(sensor_seed), "diverged_at": diverged_at}
     row |= {f"factor_{r}": float(f) for r, f in zip(RATIOS, factors, strict=True)}
     row |= {r: float(getattr(plant, r)) for r in RATIOS}
-    row |= {k: math.nan for k in (*METRIC_NAMES, "speed_error_mean", *HALVES)}
+    row |= {k: math.nan for k in (*METRIC_NAMES, "vib_rms_head")}
     if result is not None:
         m = compute_metrics(result)
         row |= {k: math.nan if m[k] is None else float(m[k]) for k in METRIC_NAMES}  # type: ignore[arg-type]
-        row["speed_error_mean"] = extra_metrics(result)["speed_error_mean"]
-        row |= dict(zip(HALVES, window_halves(result), strict=True))
+        counts = window_counts(result.config)
+        row["vib_rms_head"] = float(head_rms(row["vib_rms"], row["vib_rms_tail"], counts))
     return row
 
 
-def _run_chunk(nominal: Config, factors: np.ndarray, seeds: np.ndarray) -> list[dict[str, float]]:
-    return [run_one(nominal, f, s) for f, s in zip(factors, seeds, strict=True)]
+def run_draws(
+    nominal: Config,
+    factors: np.ndarray,
+    seeds: np.ndarray,
+    threads: int | None = None,
+    job: Steps | None = None,
+) -> np.ndarray:
+    """The table rows (:data:`COLUMNS`) of the draws, in draw order, through the batch kernel.
 
+    Every run gets the design of ``nominal``; the runs go to
+    :func:`scanvib.sim.batch.simulate_many` in chunks of :data:`CHUNK_PER_THREAD`
+    runs a thread. ``job`` counts each chunk as it finishes. A ``KeyboardInterrupt``
+    (it lands between chunks) returns the rows of the chunks that finished.
+    Columns not about one run (run, growth, level, late_level, stable) are NaN.
 
-def _run_all(
-    nominal: Config, factors: np.ndarray, seeds: np.ndarray, workers: int, job: Steps
-) -> list[dict[str, float]]:
-    """The rows of every draw, in draw order; ``job`` counts them as they finish."""
-    if workers == 1:
-        rows = []
-        for f, s in zip(factors, seeds, strict=True):
-            rows.append(run_one(nominal, f, s))
-            job.done()
-        return rows
-    chunks = [c for c in np.array_split(np.arange(len(factors)), 4 * workers) if c.size]
-    with concurrent.futures.ProcessPoolExecutor(max_workers=workers) as pool:
-        jobs = [pool.submit(_run_chunk, nominal, factors[c], seeds[c]) for c in chunks]
-        for future in concurrent.futures.as_completed(jobs):
-            job.done(len(future.result()))
-        return [row for future in jobs for row in future.result()]
+    Examples
+    --------
+    >>> from scanvib.config.params import PRESETS
+    >>> base = PRESETS["mems"].with_values("simulation", duration=0.5, window_start=0.2)
+    >>> factors, seeds = draw(2, 0.3, 0)
+    >>> table = run_draws(base, factors, seeds, threads=1)
+    >>> finished = np.isnan(table[:, COLUMNS.index("diverged_at")])
+    >>> table.shape == (2, len(COLUMNS)), bool(finished.all())
+    (True, True)
+    """
+    design = design_discrete(nominal)
+    plants = [perturbed_plant(nominal.plant, f) for f in factors]
+    table = np.full((len(factors), len(COLUMNS)), math.nan)
+    _fill(table, factors, seeds, plants)
+    first = COLUMNS.index("diverged_at")
+    size = CHUNK_PER_THREAD * (threads or os.cpu_count() or 1)
+    done = 0
+    try:
+        for lo in range(0, len(factors), size):
+            hi = min(lo + size, len(factors))
+            configs = [
+                dataclasses.replace(nominal.with_values("sensors", seed=int(s)), plant=p)
+                for p, s in zip(plants[lo:hi], seeds[lo:hi], strict=True)
+            ]
+            batch = simulate_many(configs, designs=[design] * len(configs), threads=threads)
+            table[lo:hi, first] = batch.diverged_at
+            table[lo:hi, first + 1 : first + 1 + len(METRIC_NAMES)] = batch.metrics
+            done = hi
+            if job is not None:
+                job.done(hi - lo)
+    except KeyboardInterrupt:
+        if done == 0:
+            raise
+        table = table[:done]
+    counts = window_counts(nominal)
+    vib, tail = (table[:, COLUMNS.index(k)] for k in ("vib_rms", "vib_rms_tail"))
+    table[:, COLUMNS.index("vib_rms_head")] = head_rms(vib, tail, counts)
+    return table
 
 
 @dataclass(frozen=True)
 class Robustness:
     """Result of :func:`run_robustness`: the nominal ``base``, the options, the run
     ``table`` (columns :data:`COLUMNS`) and the ``nominal`` run's metrics (+ growth).
+
+    ``requested`` is the number of draws asked for; fewer rows than that in
+    ``table`` means the study was interrupted (:attr:`interrupted`).
     """
 
     base: Config
@@ -265,6 +382,7 @@ class Robustness:
     seed: int
     table: np.ndarray
     nominal: dict[str, float | None]
+    requested: int = 0
 
     def column(self, name: str) -> np.ndarray:
         """One column of the run table."""
@@ -274,6 +392,11 @@ class Robustness:
     def fraction_stable(self) -> float:
         """Share of stable runs, in [0, 1]."""
         return float(np.mean(self.column("stable")))
+
+    @property
+    def interrupted(self) -> bool:
+        """True if fewer runs finished than were requested."""
+        return len(self.table) < self.requested
 
 
 def run_robustness(
@@ -287,12 +410,13 @@ def run_robustness(
     """The seeded Monte Carlo of the module docstring on the nominal ``base``.
 
     ``runs`` ≥ 1 draws; factors uniform in [1 − ``spread``, 1 + ``spread``]
-    (0 ≤ spread < 1); ``seed`` ≥ 0 seeds the draws; ``workers`` processes
-    (default: all cores; 1: this process; the table does not depend on it).
+    (0 ≤ spread < 1); ``seed`` ≥ 0 seeds the draws; ``workers`` numba threads
+    of the batch kernel (default: all cores; the table does not depend on it).
     ``progress``: a bar of the nominal run and the draws on standard error
     (:func:`scanvib.io.progress.steps`; ``None`` on a terminal outside CI,
     ``True``/``False`` forced); a callable instead receives a short message
-    before the nominal run and before the batch.
+    before the nominal run and before the batch. Interrupted (Ctrl-C) after
+    the first chunk, it returns the runs that finished (:attr:`Robustness.interrupted`).
     """
     check_options(runs, spread, seed, workers, base)
     if base.controller.sample_rate <= 0:
@@ -303,152 +427,19 @@ def run_robustness(
     workers = min(workers or os.cpu_count() or 1, runs)
     with steps(runs + 1, "robustness", progress) as job:
         job.begin("nominal run")
-        nominal_result = simulate(base)
+        nominal = compute_metrics(simulate(base))
         job.done()
-        first, second = window_halves(nominal_result)
-        nominal = compute_metrics(nominal_result) | {"growth": second / first}
-        nominal["speed_error_mean"] = extra_metrics(nominal_result)["speed_error_mean"]
+        head = float(head_rms(nominal["vib_rms"], nominal["vib_rms_tail"], window_counts(base)))
+        nominal |= {"vib_rms_head": head, "growth": (nominal["vib_rms_tail"] or math.nan) / head}
         factors, seeds = draw(runs, spread, seed)
-        job.begin(f"{runs} runs on {workers} process{'es' if workers > 1 else ''}")
-        rows = _run_all(base, factors, seeds, workers, job)
-    table = np.array([[row.get(c, math.nan) for c in COLUMNS] for row in rows])
+        job.begin(f"{runs} runs on {workers} thread{'s' if workers > 1 else ''}")
+        table = run_draws(base, factors, seeds, workers, job)
     col = {c: table[:, i] for i, c in enumerate(COLUMNS)}  # views into the table
     nominal_vib = float(nominal["vib_rms"] or math.nan)
-    col["run"][:] = np.arange(runs)
+    col["run"][:] = np.arange(len(table))
     with np.errstate(divide="ignore", invalid="ignore"):
-        col["growth"][:] = col["vib_rms_second_half"] / col["vib_rms_first_half"]
+        col["growth"][:] = col["vib_rms_tail"] / col["vib_rms_head"]
         col["level"][:] = col["vib_rms"] / nominal_vib
-        col["late_level"][:] = col["vib_rms_second_half"] / nominal_vib
+        col["late_level"][:] = col["vib_rms_tail"] / nominal_vib
     col["stable"][:] = classify(col["diverged_at"], col["level"], col["growth"], col["late_level"])
-    return Robustness(base, spread, seed, table, nominal)
-
-
-WORST = 5  # worst cases listed per criterion
-INTS = ("run", "sensor_seed", "stable")  # integer columns
-
-
-def summary(study: Robustness) -> dict[str, Any]:
-    """Counts, percentiles (over the runs that finished; SI units) and the worst runs."""
-    stable, diverged = study.column("stable") == 1.0, np.isfinite(study.column("diverged_at"))
-    growing = (study.column("growth") > GROWTH_LIMIT) & (study.column("late_level") > 1.0)
-    pct = {}
-    for name in ("vib_rms", "speed_error_final", "speed_error_mean"):
-        v = study.column(name)
-        v = v[np.isfinite(v)]
-        pct[name] = {f"p{p:g}": float(np.percentile(v, p)) if v.size else None for p in PERCENTILES}
-
-    def rows(order: np.ndarray) -> list[dict[str, float]]:
-        return [dict(zip(COLUMNS, map(float, study.table[i]), strict=True)) for i in order[:WORST]]
-
-    vib = np.nan_to_num(study.column("vib_rms"), nan=np.inf)
-    err = np.nan_to_num(np.abs(study.column("speed_error_final")), nan=np.inf)
-    return {
-        "runs": len(study.table),
-        "stable": int(stable.sum()),
-        "fraction_stable": study.fraction_stable,
-        "diverged": int(diverged.sum()),
-        "growing": int(growing.sum()),
-        "above_level": int(np.sum(study.column("level") > LEVEL_LIMIT)),
-        "percentiles": pct,
-        "worst_vib_rms": rows(np.argsort(-vib, kind="stable")),
-        "worst_speed_error_final": rows(np.argsort(-err, kind="stable")),
-        "unstable": rows(np.flatnonzero(~stable)),
-    }
-
-
-def _table(runs: list[dict[str, float]]) -> list[str]:
-    keys = ("run", "sensor_seed", *(f"factor_{r}" for r in RATIOS), "vib_rms", "level", "growth",
-            "speed_error_final", "stable")  # fmt: skip
-    cells = [[f"{r[k]:.{'0f' if k in INTS else '4g'}}" for k in keys] for r in runs]
-    lines = [keys, ["---"] * len(keys), *cells]
-    return ["| " + " | ".join(c) + " |" for c in lines] if runs else ["(none)"]
-
-
-def _report(study: Robustness, info: dict[str, Any]) -> str:
-    b, n = study.base, study.nominal
-    pct = info["percentiles"]
-    heads = list(pct["vib_rms"])
-    lines = [
-        "# scanvib: robustness to plant mismatch and sensor draws",
-        "",
-        f"scanvib {__version__}. {info['runs']} runs, seed {study.seed}. Each run multiplies "
-        f"{', '.join(RATIOS)} by independent factors uniform in [1 − {study.spread:g}, 1 + "
-        f"{study.spread:g}] and draws a new sensor seed; the controller stays designed on the "
-        "nominal plant (Eq. 17 with the nominal b_t/m_t). Base: preset with "
-        f"f_s = {b.controller.sample_rate:g} Hz, sensors enabled: {b.sensors.enabled}, V_d = "
-        f"{b.reference.speed:g} m/s, plate `{b.surface.profile}` (seed {b.surface.seed}, the "
-        f"same for every run), u_max = {b.actuator.u_max:g}, {b.simulation.duration:g} s runs, "
-        f"window from {b.simulation.window_start:g} s. All parameters are in `params.json`, "
-        "every run in `runs.csv`.",
-        "",
-        "The batch kernel (`scanvib.sim.batch`) covers continuous controllers only, so the runs "
-        "go through the hybrid kernel one at a time, spread over processes.",
-        "",
-        "## Stability",
-        "",
-        f"**{info['stable']}/{info['runs']} runs stable ({100 * info['fraction_stable']:.1f}%).** "
-        f"Unstable: {info['diverged']} failed (diverged, or refused before they started as an "
-        f"unstable loop: `diverged_at` = 0), {info['growing']} with growing vibration "
-        f"(second-half RMS of x̃̈_s > {GROWTH_LIMIT:g} × the first half and above the nominal "
-        f"level), {info['above_level']} above {LEVEL_LIMIT:g} × the nominal vib_rms "
-        f"({n['vib_rms']:.4g} m/s²; limit cycle held by saturation and the dead zone). "
-        "The criterion and its calibration are in the docstring of `scanvib.studies.robustness`.",
-        "",
-        "## Spread (runs that finished)",
-        "",
-        "| metric [unit] | nominal | " + " | ".join(heads) + " |",
-        "|---|---|" + "---|" * len(heads),
-    ]
-    for name, unit in (
-        ("vib_rms", "m/s²"),
-        ("speed_error_final", "m/s"),
-        ("speed_error_mean", "m/s"),
-    ):
-        cells = [f"{v:.4g}" if v is not None else "—" for v in (n[name], *pct[name].values())]
-        lines.append(f"| {name} [{unit}] | " + " | ".join(cells) + " |")
-    lines += [
-        "",
-        "speed_error_final is one sample (ẋ_t − V_d at the end of the run); with MEMS noise it "
-        "is dominated by the speed jitter. speed_error_mean (over the scan window) shows the bias.",
-        "The nominal run is one sensor draw; `--spread 0` (same seed) gives the spread that the "
-        "sensor draws alone cause, for comparison.",
-        "",
-        "![histograms](histogram.png)",
-    ]
-    for title, key in (
-        (f"Worst {WORST} by vib_rms", "worst_vib_rms"),
-        (f"Worst {WORST} by |speed_error_final|", "worst_speed_error_final"),
-        (f"Unstable runs (first {WORST})", "unstable"),
-    ):
-        lines += ["", f"## {title}", "", *_table(info[key])]
-    return "\n".join(lines) + "\n"
-
-
-def write_robustness(study: Robustness, out: str | Path) -> list[Path]:
-    """Write ``runs.csv``, ``histogram.png``, ``params.json`` and ``report.md`` into ``out``."""
-    from scanvib.io.figures import (  # matplotlib only where figures are made
-        Histogram,
-        histogram_plot,
-    )
-
-    out = prepare_dir(out)
-    info = summary(study)
-    write_text(out / "runs.csv", csv_text(COLUMNS, study.table))
-    nom = {k: math.nan if v is None else float(v) for k, v in study.nominal.items()}
-    panels = [
-        Histogram(study.column("vib_rms"), "vib_rms  [m/s²]", [(nom["vib_rms"], "nominal"),
-                  (LEVEL_LIMIT * nom["vib_rms"], f"{LEVEL_LIMIT:g} × nominal")]),
-        Histogram(study.column("speed_error_final"), "speed_error_final  [m/s]",
-                  [(nom["speed_error_final"], "nominal")]),
-        Histogram(study.column("speed_error_mean"), "speed_error_mean  [m/s]",
-                  [(nom["speed_error_mean"], "nominal")]),
-    ]  # fmt: skip
-    n, pm = len(study.table), 100 * study.spread
-    title = f"{n} runs, ±{pm:g}% on each plant ratio, seed {study.seed}"
-    histogram_plot(out / "histogram.png", panels, title=title)
-    options = {"runs": n, "spread": study.spread, "seed": study.seed, "ratios": RATIOS}
-    options |= {"growth_limit": GROWTH_LIMIT, "level_limit": LEVEL_LIMIT}
-    info_json = provenance(study.base, robustness=options, nominal=study.nominal, summary=info)
-    write_json(out / "params.json", info_json)
-    write_text(out / "report.md", _report(study, info))
-    return [out / n for n in ("runs.csv", "histogram.png", "params.json", "report.md")]
+    return Robustness(base, spread, seed, table, nominal, runs)

@@ -47,7 +47,6 @@ __all__ = [
     "BYTES_PER_VALUE",
     "COST_SAMPLES",
     "EFFECT_SAMPLES",
-    "GRID_SYNTAX",
     "REFUSAL_SAMPLES",
     "SAMPLES_MEMORY_FACTOR",
     "SAMPLES_SECONDS_PER_BYTE",
@@ -58,47 +57,86 @@ __all__ = [
     "canonical",
     "check_axes",
     "check_sweep_cost",
-    "parse_axis",
-    "parse_grid",
     "read_samples",
 ]
-
-GRID_SYNTAX = "KEY=START:STOP:COUNT or KEY=V1,V2,..."
-
-
-def _number(text: str, what: str, item: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise ConfigError(f"--grid {item!r}: {what} {text!r} is not a number") from None
-    if not math.isfinite(value):
-        raise ConfigError(f"--grid {item!r}: {what} {text!r} is not finite")
-    return value
 
 
 @dataclass(frozen=True)
 class Axis:
-    """One ``--grid`` axis, parsed but not yet built (its values are made on demand).
+    """One grid axis of a sweep, parsed but not yet built (its values are made on demand).
+
+    Make one with :meth:`linspace` or :meth:`listing`; the command line's
+    ``--grid`` text is parsed into axes by :func:`scanvib.cli.parsing.parse_grid`.
 
     Attributes
     ----------
     key : str
         The ``section.key`` it varies.
     count : int
-        Number of values.
-    item : str
-        The ``--grid`` text it came from.
+        Number of values, >= 1.
     span : tuple of float, optional
-        (start, stop) of a ``START:STOP:COUNT`` range (``count`` values, ends included).
+        (start, stop) of an evenly spaced range (``count`` values, ends
+        included, as :func:`numpy.linspace`), finite with stop >= start.
     listed : tuple, optional
-        The raw values of a ``V1,V2,...`` list.
+        The raw values of a listed axis (validated by :meth:`values`).
+
+    Raises
+    ------
+    ConfigError
+        For an unknown key, or a count, span or list out of range (the
+        message names ``sweep.grid`` and the key).
+
+    Examples
+    --------
+    >>> Axis.linspace("controller.beta", 10.0, 30.0, 3).values()
+    (10.0, 20.0, 30.0)
+    >>> Axis.listing("controller.kind", ["paper", "passive"]).count
+    2
     """
 
     key: str
     count: int
-    item: str
     span: tuple[float, float] | None = None
     listed: tuple[Any, ...] | None = None
+
+    def __post_init__(self) -> None:
+        split_key(self.key)
+        where = f"sweep.grid {self.key}"
+        if (self.span is None) == (self.listed is None):
+            raise ConfigError(f"{where} needs a span or a list of values, not both or neither")
+        if self.listed is not None and (not self.listed or self.count != len(self.listed)):
+            raise ConfigError(
+                f"{where} lists {len(self.listed)} values with count = {self.count}; "
+                "allowed: >= 1 value, count = their number"
+            )
+        if isinstance(self.count, bool) or not isinstance(self.count, int) or self.count < 1:
+            raise ConfigError(f"{where} count = {self.count!r} is out of range; allowed: >= 1")
+        if self.span is not None:
+            start, stop = self.span
+            if not (math.isfinite(start) and math.isfinite(stop)):
+                raise ConfigError(
+                    f"{where} span = ({start!r}, {stop!r}) is out of range; allowed: finite ends"
+                )
+            if stop < start:
+                raise ConfigError(
+                    f"{where} stop = {stop:g} is out of range; allowed: >= start = {start:g}"
+                )
+
+    @classmethod
+    def linspace(cls, key: str, start: float, stop: float, count: int) -> Axis:
+        """``count`` evenly spaced values from ``start`` to ``stop``, ends included."""
+        return cls(key, count, span=(float(start), float(stop)))
+
+    @classmethod
+    def listing(cls, key: str, values: Sequence[Any]) -> Axis:
+        """The values ``values``, in this order (validated against the key's field)."""
+        values = tuple(values)
+        return cls(key, len(values), listed=values)
+
+    @property
+    def label(self) -> str:
+        """How messages name the axis: ``sweep.grid KEY (COUNT values)``."""
+        return f"sweep.grid {self.key} ({self.count} values)"
 
     def raw(self, i: int) -> Any:
         """The ``i``-th raw value (as :func:`numpy.linspace` computes it), unvalidated."""
@@ -120,53 +158,19 @@ class Axis:
         return tuple(normalize(self.key, v) for v in raw)
 
 
-def parse_axis(item: str) -> Axis:
-    """Parse one ``--grid`` item without building its values (see :class:`Axis`)."""
-    key, sep, spec = item.partition("=")
-    key, spec = key.strip(), spec.strip()
-    if not sep or not key or not spec:
-        raise ConfigError(f"--grid {item!r} is invalid; allowed: {GRID_SYNTAX}")
-    split_key(key)
-    if ":" in spec:
-        parts = spec.split(":")
-        if len(parts) != 3:
-            raise ConfigError(f"--grid {item!r} is invalid; allowed: {GRID_SYNTAX}")
-        start = _number(parts[0], "start", item)
-        stop = _number(parts[1], "stop", item)
-        try:
-            count = int(parts[2])
-        except ValueError:
-            raise ConfigError(f"--grid {item!r}: count {parts[2]!r} is not an integer") from None
-        if count < 1:
-            raise ConfigError(f"--grid {item!r}: count {count} is out of range; allowed: >= 1")
-        if stop < start:
-            raise ConfigError(f"--grid {item!r}: stop {stop:g} < start {start:g}")
-        return Axis(key, count, item, span=(start, stop))
-    texts = [t.strip() for t in spec.split(",")]
-    if any(not t for t in texts):
-        raise ConfigError(f"--grid {item!r} has an empty value; allowed: {GRID_SYNTAX}")
-    return Axis(key, len(texts), item, listed=tuple(parse_value(t) for t in texts))
-
-
 def check_axes(axes: Sequence[Axis]) -> None:
     """Refuse axes whose values alone would not fit (before any is built).
 
-    About :data:`BYTES_PER_VALUE` bytes and :data:`SECONDS_PER_VALUE` s a value.
+    About :data:`BYTES_PER_VALUE` bytes and :data:`SECONDS_PER_VALUE` s a value;
+    the message names the axis by its :attr:`Axis.label`.
     """
     for axis in axes:
         check_cost(
-            f"--grid {axis.item!r} ({axis.key}: {axis.count} values)",
+            axis.label,
             nbytes=axis.count * BYTES_PER_VALUE,
             seconds=axis.count * SECONDS_PER_VALUE,
             allowed=f"a count <= {int(memory_limit() / BYTES_PER_VALUE)}",
         )
-
-
-def parse_grid(item: str) -> tuple[str, tuple[Any, ...]]:
-    """Parse one ``--grid`` item into (key, validated values)."""
-    axis = parse_axis(item)
-    check_axes([axis])
-    return axis.key, axis.values()
 
 
 #: Largest samples file read, in bytes of memory per byte of file (parsed rows,
@@ -286,12 +290,12 @@ def check_sweep_cost(
     keys = list(samples[0])
     columns = {k: [s[k] for s in samples] for k in keys}
     configs = RunTable(base, columns).configs() if keys else [base] * len(samples)
-    costs = [run_cost(c) for c in configs]
+    costs = [run_cost(c, trajectory=False) for c in configs]  # a sweep keeps only metrics
     extremes = list(configs)
     if corners:
         extremes += RunTable(base, {k: [c[k] for c in corners] for k in corners[0]}).configs()
     for config in extremes:
-        check_run(config)  # each run alone, named by its field
+        check_run(config, trajectory=False)  # each run alone, named by its field
     seconds = n_runs * (sum(c[1] for c in costs) / len(costs) + SECONDS_PER_CONFIG)
     check_cost(
         what,
@@ -355,17 +359,25 @@ class Sweep:
         object.__setattr__(self, "table", table)
 
     @classmethod
-    def from_grid(cls, base: Config, items: Sequence[str]) -> Sweep:
-        """A grid sweep from ``--grid`` items (repeated keys are an error).
+    def from_grid(cls, base: Config, axes: Sequence[Axis]) -> Sweep:
+        """A grid sweep over ``axes`` (Cartesian product, last fastest; a key once).
 
         The grid's size and cost are checked from the axis lengths before any
         axis is built (:func:`check_axes`, :func:`check_sweep_cost`).
+
+        Raises
+        ------
+        ConfigError
+            If a key has more than one axis (``sweep.grid key KEY is given more
+            than once``), or for a value its field refuses.
+        ParameterError
+            If the grid is too large (its axes' values, or its runs).
         """
-        lazy = [parse_axis(item) for item in items]
+        lazy = list(axes)
         keys = [a.key for a in lazy]
         for key in keys:
             if keys.count(key) > 1:
-                raise ConfigError(f"--grid key {key} is given more than once")
+                raise ConfigError(f"sweep.grid key {key} is given more than once")
         n = math.prod(a.count for a in lazy)
         check_axes(lazy)
         sizes = " × ".join(f"{a.key}: {a.count}" for a in lazy)

@@ -42,23 +42,28 @@ from __future__ import annotations
 import contextlib
 import json
 import shutil
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any
-
-import numpy as np
+from typing import Any
 
 from scanvib.config.effect import check_settings
-from scanvib.config.validation import MATCHED
 from scanvib.errors import ConfigError, OutputError, ParameterError
 from scanvib.io.files import atomic_open, check_file_target, sidecar_path, write_json
-from scanvib.io.progress import progress_bar
 from scanvib.sim.budget import check_cost, format_bytes
 from scanvib.sim.metrics import METRIC_NAMES
 from scanvib.tuning.chunk import FAILURE_COLUMN, STATUS_COLUMN, compute_chunk
-from scanvib.tuning.grid import BYTES_PER_CONFIG, Sweep
+from scanvib.tuning.grid import BYTES_PER_CONFIG, Axis, Sweep
 from scanvib.tuning.lock import lock_path, parts_dir, sweep_lock
+from scanvib.tuning.sweep_table import (
+    BAR_FORMAT,
+    CELL_BYTES,
+    FORMATS,
+    arrow_table,
+    csv_rows,
+    failed,
+    sweep_bar,
+)
 
 __all__ = [
     "BAR_FORMAT",
@@ -74,10 +79,6 @@ __all__ = [
     "sweep_bar",
 ]
 
-FORMATS = {".csv": "csv", ".parquet": "parquet"}
-#: Estimated bytes of one cell of the result table on disk (a float in
-#: shortest round-trip form and its separator).
-CELL_BYTES = 24
 #: The config fields the sweep itself sets: none beyond the swept keys. Each run
 #: is the base configuration with the grid's (or samples file's) keys; a key the
 #: user both set and swept is refused by :func:`run_sweep` (``user_keys``).
@@ -85,83 +86,6 @@ STUDY_SETS: frozenset[str] = frozenset()
 
 #: A chunk executor: takes (index, base, columns) tasks, yields (index, result).
 Executor = Callable[[Iterable[tuple[int, Any, dict[str, list[Any]]]]], Iterator[tuple[int, Any]]]
-
-
-def failed(chunk: dict[str, Any]) -> int:
-    """Number of failed runs in a computed chunk."""
-    return sum(1 for text in chunk[FAILURE_COLUMN] if text)
-
-
-def _cell(value: Any) -> str:
-    if value is None:
-        return MATCHED
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        return repr(value)
-    text = str(value)
-    if any(ch in text for ch in ',"\n\r'):
-        return '"' + text.replace('"', '""') + '"'
-    return text
-
-
-def csv_rows(columns: list[str], chunk: dict[str, Any]) -> str:
-    """CSV text (no header) of a computed chunk, floats in shortest round-trip form."""
-    lists = [chunk[c].tolist() if isinstance(chunk[c], np.ndarray) else chunk[c] for c in columns]
-    return "".join(",".join(_cell(v) for v in row) + "\n" for row in zip(*lists, strict=True))
-
-
-def _arrow_table(columns: list[str], kinds: dict[str, str], chunk: dict[str, Any]) -> Any:
-    import pyarrow as pa
-
-    arrays = []
-    for c in columns:
-        kind = kinds.get(c, "float")
-        if kind == "text":
-            arrays.append(pa.array([str(v) for v in chunk[c]], type=pa.string()))
-        elif kind == "str":
-            arrays.append(pa.array([_cell(v) for v in chunk[c]], type=pa.string()))
-        else:
-            arrow_type = {"float": pa.float64(), "int": pa.int64(), "bool": pa.bool_()}[kind]
-            arrays.append(pa.array(chunk[c], type=arrow_type))
-    return pa.Table.from_arrays(arrays, names=columns)
-
-
-#: The sweep's bar: done/total runs, rate and time left (tqdm's ``bar_format``).
-BAR_FORMAT = (
-    "{desc}: {percentage:3.0f}%|{bar}| {n_fmt}/{total_fmt} runs [{elapsed}<{remaining}, {rate_fmt}]"
-)
-
-
-def sweep_bar(
-    total: int, done: int = 0, enabled: bool | None = None, file: IO[str] | None = None
-) -> Any:
-    """The sweep's progress bar (:func:`scanvib.io.progress.progress_bar`), kept when finished.
-
-    Parameters
-    ----------
-    total : int
-        Runs of the sweep.
-    done : int
-        Runs already finished (a resumed sweep).
-    enabled : bool or None
-        ``None``: drawn only if ``file`` is a terminal and ``CI`` is unset.
-    file : file, optional
-        Where it goes (default: standard error).
-
-    Examples
-    --------
-    >>> import io
-    >>> from scanvib.tuning.sweep import sweep_bar
-    >>> pipe = io.StringIO()
-    >>> with sweep_bar(10, 4, file=pipe) as bar:  # not a terminal: nothing drawn
-    ...     bar.update(6)
-    >>> pipe.getvalue()
-    ''
-    """
-    return progress_bar(
-        total, "sweep", enabled, "run", initial=done, file=file, leave=True, bar_format=BAR_FORMAT
-    )
 
 
 @dataclass(frozen=True)
@@ -351,7 +275,7 @@ class SweepRunner:
         else:
             import pyarrow.parquet as pq
 
-            table = _arrow_table(self.columns, self.kinds, chunk)
+            table = arrow_table(self.columns, self.kinds, chunk)
             with atomic_open(path, "wb") as handle:
                 pq.write_table(table, handle)
 
@@ -477,7 +401,7 @@ def run_sweep(
     base: Any,
     out: str | Path,
     *,
-    grid: list[str] | None = None,
+    grid: Sequence[Axis] | None = None,
     samples: str | Path | None = None,
     chunk_size: int = 1000,
     scheduler: str | None = None,
@@ -495,8 +419,9 @@ def run_sweep(
         The configuration of the keys that do not vary.
     out : str or Path
         Result table, ``.csv`` or ``.parquet``.
-    grid : list of str, optional
-        ``--grid`` items (Cartesian product).
+    grid : sequence of Axis, optional
+        The grid's axes (Cartesian product, last fastest; the CLI parses
+        ``--grid`` into them with :func:`scanvib.cli.parsing.parse_grid`).
     samples : str or Path, optional
         Sample table CSV (header = keys), instead of ``grid``.
     chunk_size : int
@@ -512,7 +437,9 @@ def run_sweep(
         varies would have no effect, and is refused.
     """
     if bool(grid) == (samples is not None):
-        raise ConfigError("give --grid (repeatable) or --samples FILE.csv, not both or neither")
+        raise ConfigError(
+            "sweep.grid and sweep.samples are both given or both missing; allowed: one of them"
+        )
     sweep = Sweep.from_grid(base, grid) if grid else Sweep.from_samples(base, samples)  # type: ignore[arg-type]
     check_settings(base, user_keys, fixed=set(sweep.keys) | STUDY_SETS,
                    fixed_why="the sweep sets it for each run")  # fmt: skip

@@ -5,8 +5,9 @@ module in ``scanvib/export/templates/``, read with :mod:`importlib.resources`;
 :func:`render_c` fills their ``$name`` fields (:class:`string.Template`).
 
 The step of ``scanvib_ctrl.c`` performs the operations of
-:func:`scanvib.discrete.sampled.controller_step` and ``_is_fault`` in the same order,
-so in double precision it returns Python's bits. Departures: the health
+:func:`scanvib.discrete.controller.controller_step` and
+:func:`~scanvib.discrete.controller.is_fault` in the same order, so in double
+precision it returns Python's bits. Departures: the health
 counters are ``uint32_t`` saturating at 2³² − 1 (Python: float64, the same
 below 2³² samples, 49 days at 1 kHz); ``scanvib_ctrl_calibrate`` sums in order
 where NumPy's mean sums pairwise (last bits only).

@@ -1,0 +1,203 @@
+"""The sampled rig loop of many runs at once: :func:`hybrid_kernel` in a ``prange`` kernel.
+
+:func:`scanvib.sim.batch.simulate_many` hands its sampled runs here (every
+run with ``controller.sample_rate > 0``, and every run given a design of its
+own). Each run is prepared in Python exactly as a single run
+(:func:`scanvib.sim.hybrid.hybrid_case`: the design, the calibrated sensors
+with their seeded noise streams, the plate, the fault, the command generator)
+and then the whole batch is integrated by one parallel kernel that calls
+:func:`~scanvib.sim.rig_loop.hybrid_kernel` once per run. Nothing of size
+O(duration) is built per run unless trajectories are asked for:
+
+- the command is generated sample by sample (:func:`scanvib.rig.scan.command_at`);
+- the sensor noise is drawn sample by sample from each run's counter-based
+  streams (:func:`scanvib.rig.sensors.accel_noise`), so a run's noise depends on
+  its seed alone, not on how the batch is split;
+- the metrics are accumulated in the kernel (:mod:`scanvib.sim.metrics`) and
+  no row is kept.
+
+So each run gives the same bits as :func:`~scanvib.sim.simulate.simulate`
+(or :func:`~scanvib.sim.hybrid.run_design` for a run with its own design)
+followed by :func:`~scanvib.sim.metrics.compute_metrics`.
+
+Runs that share a controller design or a plate share its work: the design,
+its stability check and the plate's table are made once per distinct
+setting, so a sweep over sensor seeds designs once.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import numba
+import numpy as np
+from numba import njit, prange
+from numba.typed import List
+
+from scanvib.config.params import Config
+from scanvib.discrete.sampled import DiscreteDesign, design_discrete
+from scanvib.discrete.shapers import Shaper
+from scanvib.model.loop import N_OUT, n_saved
+from scanvib.rig.surface import SurfaceTable, disturbance_table
+from scanvib.sim.hybrid import case_window, hybrid_case, sampled_refusal
+from scanvib.sim.preflight import preflight
+from scanvib.sim.rig_loop import HybridCase, HybridOutputs, run_case
+
+__all__ = ["SampledBatch", "is_sampled", "prepare_sampled", "run_sampled"]
+
+
+def is_sampled(config: Config, design: DiscreteDesign | None) -> bool:
+    """Whether a run goes through the sampled rig loop (its own design, or a sample rate)."""
+    return design is not None or config.controller.sample_rate > 0
+
+
+class SampledBatch(NamedTuple):
+    """The prepared sampled runs of a batch (:func:`prepare_sampled`).
+
+    Attributes
+    ----------
+    index : list of int
+        Position of each prepared run in the whole batch.
+    cases : list of HybridCase
+        The kernel's inputs, one per prepared run.
+    outputs : list of HybridOutputs
+        Where each prepared run writes its metrics (and rows, if kept).
+    refused : dict
+        Batch position → the exception of a run that cannot start (a failed
+        or refused run, as a single run would raise it).
+    """
+
+    index: list[int]
+    cases: list[HybridCase]
+    outputs: list[HybridOutputs]
+    refused: dict[int, Exception]
+
+
+def _sensors_key(config: Config) -> tuple[object, ...]:
+    """The sensor settings without the noise seed."""
+    sensors = config.sensors
+    return tuple(getattr(sensors, f.name) for f in dataclasses.fields(sensors) if f.name != "seed")
+
+
+def _design_key(config: Config) -> tuple[object, ...]:
+    """The settings a controller design depends on (not the seeds, plate, scan or run length:
+    :func:`scanvib.discrete.sampled.design_discrete` reads none of those)."""
+    return (config.plant, config.controller, config.reference, config.actuator, config.faults,
+            _sensors_key(config))  # fmt: skip
+
+
+def _check_key(config: Config) -> tuple[object, ...]:
+    """The settings the pre-run rules read: all but the noise seed."""
+    return (*_design_key(config), config.simulation, config.surface, config.scan)
+
+
+def prepare_sampled(
+    configs: Sequence[Config],
+    positions: Sequence[int],
+    designs: Sequence[DiscreteDesign | None],
+    shapers: Sequence[Shaper | None],
+    metrics: np.ndarray,
+    keep: bool,
+) -> SampledBatch:
+    """Prepare the sampled runs at ``positions`` of a batch.
+
+    Parameters
+    ----------
+    configs, designs, shapers : sequence
+        The whole batch's configurations, designs (None: the run's own) and
+        input shapers (None: none).
+    positions : sequence of int
+        The sampled runs among them.
+    metrics : numpy.ndarray
+        Shape (len(configs), N_METRICS): each run writes its row.
+    keep : bool
+        Also keep every run's output rows.
+    """
+    own: dict[tuple[object, ...], DiscreteDesign] = {}
+    checked: dict[tuple[object, ...], Exception | None] = {}
+    plates: dict[object, SurfaceTable] = {}
+    batch = SampledBatch([], [], [], {})
+    for i in positions:
+        config, given = configs[i], designs[i]
+        if given is None:
+            key = _design_key(config)
+            if key not in own:
+                own[key] = design_discrete(config)
+            d = own[key]
+        else:
+            d = given
+        check_key = (*_check_key(config), id(given))
+        if check_key not in checked:
+            checked[check_key] = preflight(config) if given is None else sampled_refusal(config, d)
+        if (refusal := checked[check_key]) is not None:
+            batch.refused[i] = refusal
+            continue
+        if config.surface not in plates:
+            plates[config.surface] = disturbance_table(config.surface)
+        shaper = shapers[i]
+        taps = shaper.taps(d.period) if shaper is not None else None
+        case = hybrid_case(config, d, taps=taps, surface=plates[config.surface])
+        kept = n_saved(case.run.n * case.run.n_sub, case.run.save_every) if keep else 0
+        out = HybridOutputs(
+            np.empty((kept, N_OUT)),
+            np.zeros(kept, dtype=np.int8),
+            np.zeros((0, 6)),
+            metrics[i],
+            case_window(config, case),
+        )
+        batch.index.append(i)
+        batch.cases.append(case)
+        batch.outputs.append(out)
+    return batch
+
+
+@njit(cache=True)
+def _sampled_at(cases: List, outputs: List, fail: np.ndarray, rows: np.ndarray, r: int) -> None:
+    """Run ``r``: its records into its outputs (a function of its own, see batch._run_at)."""
+    n_rows, failed = run_case(cases[r], outputs[r])
+    fail[r] = failed
+    rows[r] = n_rows
+
+
+@njit(parallel=True, cache=True)
+def _sampled_parallel(cases: List, outputs: List, fail: np.ndarray, rows: np.ndarray) -> None:
+    for r in prange(len(cases)):
+        _sampled_at(cases, outputs, fail, rows, np.int64(r))  # prange counts in uint64
+
+
+@njit(cache=True)
+def _sampled_serial(cases: List, outputs: List, fail: np.ndarray, rows: np.ndarray) -> None:
+    for r in range(len(cases)):
+        _sampled_at(cases, outputs, fail, rows, r)
+
+
+def run_sampled(batch: SampledBatch, *, parallel: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Integrate the prepared runs; (fail, rows) per prepared run.
+
+    ``fail`` is -1 for a run that finished, else the sample at which it left
+    the divergence bound (its metrics are then NaN); ``rows`` the output rows
+    it made.
+    """
+    n = len(batch.cases)
+    fail = np.full(n, -1, dtype=np.int64)
+    rows = np.zeros(n, dtype=np.int64)
+    if n == 0:
+        return fail, rows
+    cases, outputs = List(batch.cases), List(batch.outputs)
+    if parallel:
+        old_chunk = numba.set_parallel_chunksize(1)  # dynamic: runs may differ in cost
+        try:
+            _sampled_parallel(cases, outputs, fail, rows)
+        finally:
+            numba.set_parallel_chunksize(old_chunk)
+    else:
+        _sampled_serial(cases, outputs, fail, rows)
+    return fail, rows
+
+
+def failure_time(batch: SampledBatch, k: int, fail: int) -> float:
+    """Time (s) at which prepared run ``k`` left the bound at sample ``fail``."""
+    return fail * batch.cases[k].design.h if fail >= 0 else math.nan
