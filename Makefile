@@ -35,7 +35,7 @@ format: $(STAMP)
 	$(VENV)/bin/ruff check --fix $(LINT_PATHS)
 
 bench: $(STAMP)
-	$(PY) bench/run.py
+	$(PY) bench/run.py --quick
 	$(PY) bench/export_c.py
 
 docs: $(STAMP)

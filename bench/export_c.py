@@ -5,7 +5,11 @@ float32; its ``test_vectors`` program, compiled with ``gcc -O2``, replays the
 3000 recorded samples many times and reports ns per step (``clock()``, the
 replay loop included). The same samples then go through
 
-* ``scanvib.discrete.controller.Controller.step`` (the Python object: one call per sample), and
+* ``scanvib.discrete.controller.Controller.step`` (the Python object: one call per sample),
+* the compiled ``controller_step`` called from Python through numba's dispatcher, as
+  ``Controller.step`` did until it called the compiled entry point directly (the
+  dispatcher resolves the types of the records on every call),
+* ``Controller.run`` (all the samples in one compiled call), and
 * the compiled ``controller_step`` called in a loop inside numba,
 
 and the ratios to the float64 C step are printed. Each figure is the best of
@@ -101,18 +105,39 @@ def run(passes: int, repeats: int) -> dict[str, Any]:
         c_ns = {p: c_step_ns(f, passes, repeats) for p, f in folders.items()}
     samples, d = vectors.data[:, :6], design_discrete(vectors.config)
     n = samples.shape[0]
+    rows = samples.tolist()  # Python floats, as a rig's driver passes them
 
     def python_object() -> None:
         ctrl = Controller(d)
         ctrl.offsets[:] = vectors.offsets
-        for _, vel, acc, head, command, _u in samples:
+        for _, vel, acc, head, command, _u in rows:
             ctrl.step(vel, acc, head, command)
+
+    def python_dispatch() -> None:
+        rec, st, m = d.record(), new_state(d), np.zeros(N_MEAS)
+        st.offsets[:] = vectors.offsets
+        u = d.initial_u
+        for _, vel, acc, head, command, _u in rows:
+            m[0], m[1], m[2], m[3] = vel, acc, head, command
+            u = controller_step(rec, st, m, u)
+
+    readings = np.ascontiguousarray(samples[:, 1:5])
+
+    def python_run() -> None:
+        ctrl = Controller(d)
+        ctrl.offsets[:] = vectors.offsets
+        for _ in range(passes):
+            ctrl.reset()
+            ctrl.run(readings)
 
     state = new_state(d)
     state.offsets[:] = vectors.offsets
     args = (d.record(), state, d.initial_u)
     _numba_replay(samples, 1, *args)  # compile (or load from the cache) first
+    python_run()
     py_ns = 1e9 * best(python_object, repeats) / n
+    dispatch_ns = 1e9 * best(python_dispatch, repeats) / n
+    run_ns = 1e9 * best(python_run, repeats) / (n * passes)
     nb_ns = 1e9 * best(lambda: _numba_replay(samples, passes, *args), repeats) / (n * passes)
     return {
         "machine": machine(),
@@ -121,6 +146,8 @@ def run(passes: int, repeats: int) -> dict[str, Any]:
         "c_float64_ns": c_ns["float64"],
         "c_float32_ns": c_ns["float32"],
         "python_controller_step_ns": py_ns,
+        "python_dispatcher_step_ns": dispatch_ns,
+        "python_controller_run_ns": run_ns,
         "numba_controller_step_ns": nb_ns,
         "ratio_python_object_over_c": py_ns / c_ns["float64"],
         "ratio_numba_over_c": nb_ns / c_ns["float64"],
@@ -145,6 +172,9 @@ def main(argv: list[str] | None = None) -> int:
           f"   ({r['ratio_numba_over_c']:.2f} x C)")  # fmt: skip
     print(f"Python Controller.step             {r['python_controller_step_ns'] / 1e3:9.3f} µs"
           f"   ({r['ratio_python_object_over_c']:.0f} x C)")  # fmt: skip
+    print(f"Python step through the dispatcher {r['python_dispatcher_step_ns'] / 1e3:9.3f} µs"
+          "   (Controller.step before)")  # fmt: skip
+    print(f"Python Controller.run, per sample  {r['python_controller_run_ns']:9.1f} ns")
     if args.json:
         Path(args.json).write_text(json.dumps(r, indent=2) + "\n")
     return 0

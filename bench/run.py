@@ -12,8 +12,15 @@
    same command with 1,000 runs. By default the runs are short (the memory
    behaviour does not depend on their length); ``--full`` uses 3 s paper runs.
 
-Usage: ``python bench/run.py [--quick] [--full] [--skip NAME ...]``; results go
-to ``bench/results/results.json`` and ``results.md`` and to stdout.
+Issue 13 (the sampled rig loop, :mod:`sampled`, sections 5-10): the sampled
+loop as plain C (``bench/loop_sampled.c``) checked against scanvib and timed
+against ``simulate_many(parallel=False)``; a 2,000-run ``scanvib sweep`` of the
+mems preset on a random plate against ``bench/loop_rk4.c``; 1 vs 2 threads and
+a local Dask cluster; peak RSS of larger sweeps (``--long`` for the 10,000 × 30 s
+study and the 100,000-run Parquet sweep); the fixed cost of a sweep.
+
+Usage: ``python bench/run.py [--quick] [--full] [--long] [--skip NAME ...]``;
+results go to ``bench/results/results.json`` and ``results.md`` and to stdout.
 """
 
 from __future__ import annotations
@@ -34,6 +41,17 @@ from typing import Any
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from sampled import (
+    C_SWEEP_RUNS,
+    bench_memory_sampled,
+    bench_sampled_check,
+    bench_sampled_cost,
+    bench_scaling,
+    bench_startup_sweep,
+    bench_sweep,
+    compile_c,
+)
+from sampled_report import sampled_markdown
 from scanvib.config.params import PRESETS, Config
 from scanvib.io.files import write_json, write_text
 from scanvib.model.loop import COLUMNS, initial_state, pack, pack_table
@@ -66,6 +84,7 @@ def machine() -> dict[str, Any]:
     keep = ("Model name", "CPU(s):", "Thread(s) per core", "Core(s) per socket", "L2", "L3")
     return {
         "nproc": os.cpu_count(),
+        "loadavg_at_start": list(os.getloadavg()),
         "lscpu": [" ".join(line.split()) for line in lscpu if line.strip().startswith(keep)],
         "python": platform.python_version(),
         "numpy": np.__version__,
@@ -350,7 +369,9 @@ def _memory_md(m: dict[str, Any]) -> list[str]:
 def markdown(res: dict[str, Any]) -> str:
     """The results as a Markdown report."""
     m = res["machine"]
-    lines = ["# scanvib benchmarks", "", f"Machine: {m['nproc']} cores; " + "; ".join(m["lscpu"])]
+    lines = ["# scanvib benchmarks", "", f"Date: {res.get('date', '?')}"]
+    lines += [f"Machine: {m['nproc']} cores; " + "; ".join(m["lscpu"])]
+    lines += [f"Load average at start: {m.get('loadavg_at_start')}"]
     lines += [
         f"Python {m['python']}, numpy {m['numpy']}, numba {m['numba']}, scanvib {m['scanvib']}",
         "",
@@ -367,17 +388,61 @@ def markdown(res: dict[str, Any]) -> str:
     for key, render in sections:
         if key in res and "skipped" not in res[key]:
             lines += render(res[key])
+    lines += sampled_markdown(res)
     return "\n".join(lines)
+
+
+#: The sections of ``--skip``.
+SECTIONS = ("accuracy", "c", "batch", "startup", "memory", "sampled", "sweep", "scaling",
+            "memory_sampled")  # fmt: skip
+
+
+def bench_sampled_all(skip: list[str], quick: bool, long: bool) -> dict[str, Any]:
+    """The sampled-loop sections (issue 13) not in ``skip``, each with its own wall time."""
+    res: dict[str, Any] = {}
+
+    def section(name: str, fn: Callable[[], dict[str, Any]]) -> None:
+        t0 = time.perf_counter()
+        try:
+            res[name] = fn()
+        except (OSError, RuntimeError, ValueError, subprocess.CalledProcessError) as exc:
+            # a failing section (e.g. scanvib mid-rewrite) must not lose the others
+            res[name] = {"error": f"{type(exc).__name__}: {exc}".splitlines()[0]}
+            print(f"bench section {name} failed: {res[name]['error']}", file=sys.stderr)
+        res[name]["bench_seconds"] = time.perf_counter() - t0
+
+    with tempfile.TemporaryDirectory() as tmp:
+        exe = compile_c("loop_sampled.c", Path(tmp))
+        rk4_exe = compile_c("loop_rk4.c", Path(tmp))
+        if "sampled" not in skip and exe is not None:
+            section("sampled_check", lambda: bench_sampled_check(exe, 20))
+            n, repeats = (50, 3) if quick else (200, 5)
+            section("sampled_cost", lambda: bench_sampled_cost(exe, n, repeats))
+        if "sweep" not in skip:
+            section("sweep", lambda: bench_sweep(rk4_exe, C_PARAMS, C_SWEEP_RUNS))
+    if "scaling" not in skip:
+        section("scaling", lambda: bench_scaling(200 if quick else 1000))
+    if "memory_sampled" not in skip:
+        section("memory_sampled", lambda: bench_memory_sampled(long))
+    if "startup" not in skip:
+        per_run = res.get("sampled_cost", {}).get("seconds_per_run_scanvib")
+        section("startup_sweep", lambda: bench_startup_sweep(per_run))
+    return res
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats and runs")
     parser.add_argument("--full", action="store_true", help="1M runs of the full 3 s paper run")
-    parser.add_argument("--skip", nargs="*", default=[], help="accuracy c batch startup memory")
+    parser.add_argument("--long", action="store_true",
+                        help="10,000 × 30 s study and 100,000-run Parquet sweep")  # fmt: skip
+    parser.add_argument("--skip", nargs="*", default=[], help=" ".join(SECTIONS))
     parser.add_argument("--out", default=str(HERE / "results"), help="results folder")
     args = parser.parse_args()
-    res: dict[str, Any] = {"machine": machine()}
+    res: dict[str, Any] = {
+        "date": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
+        "machine": machine(),
+    }
     dt_default = PRESETS["paper"].simulation.dt
     matched = dt_default
     if "accuracy" not in args.skip:
@@ -396,6 +461,7 @@ def main() -> int:
         res["startup"] = bench_startup()
     if "memory" not in args.skip:
         res["memory"] = bench_memory(args.full)
+    res.update(bench_sampled_all(args.skip, args.quick, args.long))
     out = Path(args.out)
     write_json(out / "results.json", res)
     text = markdown(res)

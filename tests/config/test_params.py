@@ -94,3 +94,17 @@ def test_n_steps_rounds_duration_over_dt() -> None:
 def test_presets_validate() -> None:
     for config in PRESETS.values():
         assert Config(**{k: getattr(config, k) for k in config.to_dict()}) == config
+
+
+def test_integer_fields_keep_large_values_exactly() -> None:
+    """An integer above 2**53 is not rounded through a float (the noise seed takes 64 bits)."""
+    from scanvib.config.params import PRESETS
+    from scanvib.config.sources import apply
+
+    top = 2**63 - 1
+    assert PRESETS["mems"].with_values("sensors", seed=top).sensors.seed == top
+    assert apply(PRESETS["mems"], {"sensors": {"seed": str(top)}}).sensors.seed == top
+    with pytest.raises(ParameterError, match=r"sensors\.seed = 9223372036854775808 .* <= 9223"):
+        PRESETS["mems"].with_values("sensors", seed=top + 1)
+    with pytest.raises(ParameterError, match=r"sensors\.seed = 2\.5 is out of range"):
+        PRESETS["mems"].with_values("sensors", seed=2.5)

@@ -108,7 +108,7 @@ def numpy_offsets(params: SensorParams, rates: tuple[float, float]) -> np.ndarra
 @pytest.mark.parametrize("drive_rate", [1000.0, 400.0, 0.0])
 def test_calibration_offsets_are_the_mean_calibration_reading(drive_rate: float) -> None:
     # A large seed the settings hold exactly (they store integers as floats: 2⁵³ steps).
-    params = dataclasses.replace(MEMS_SENSORS, drive_acc_rate=drive_rate, seed=2**63 - 1024)
+    params = dataclasses.replace(MEMS_SENSORS, drive_acc_rate=drive_rate, seed=2**63 - 1)
     model = sensors.build(params, 1000.0, 1.0)
     expected, bound = numpy_offsets(params, (drive_rate or 1000.0, 1000.0))
     assert np.all(np.abs(model.offsets - expected) <= bound)
@@ -142,9 +142,8 @@ def test_disabled_sensors_are_ideal_even_with_a_calibration_configured() -> None
 
 
 def test_a_seed_beyond_64_bit_signed_is_refused() -> None:
-    big = dataclasses.replace(MEMS_SENSORS, seed=2**63)
     with pytest.raises(ParameterError, match=r"sensors\.seed = 9223372036854775808 .*<= "):
-        sensors.build(big, 1000.0, 1.0)
+        dataclasses.replace(MEMS_SENSORS, seed=2**63)  # the parameters refuse it, exactly
 
 
 @pytest.mark.parametrize("ratio", [0.3, 1.0, 3.0, 50.0])

@@ -39,12 +39,20 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.optimize import brentq
 
 from scanvib.config.params import Config
 from scanvib.model.linear import StateSpaceModel, loop_gain_model, transfer
 
 __all__ = ["DEFAULT_OMEGA", "Margins", "control_candidates", "stability_margins"]
+
+
+def _brentq() -> Any:
+    """SciPy's Brent root finder, imported when first needed (``scipy.optimize`` costs
+    about 0.5 s of start-up, which every command importing this module would pay)."""
+    from scipy.optimize import brentq
+
+    return brentq
+
 
 #: Default frequency grid of the margin search (and of the responses), in rad/s.
 DEFAULT_OMEGA = np.logspace(-2, 5, 4001)
@@ -133,7 +141,7 @@ def _crossings(f: Any, omega: np.ndarray, values: np.ndarray) -> list[float]:
     """Refined roots of f(ω) between grid points where ``values`` changes sign."""
     roots = []
     for i in np.nonzero(np.sign(values[:-1]) * np.sign(values[1:]) < 0)[0]:
-        roots.append(float(brentq(f, omega[i], omega[i + 1], xtol=1e-14, rtol=1e-13)))
+        roots.append(float(_brentq()(f, omega[i], omega[i + 1], xtol=1e-14, rtol=1e-13)))
     return roots
 
 
@@ -149,7 +157,7 @@ def _polish(f: Any, w0: float, lo: float, hi: float) -> float | None:
         if fa == 0.0:
             return float(a)
         if fa * fb < 0.0:
-            return float(brentq(f, a, b, xtol=1e-14, rtol=1e-13))
+            return float(_brentq()(f, a, b, xtol=1e-14, rtol=1e-13))
     return float(w0) if abs(f(w0)) <= _TANGENT else None
 
 

@@ -70,7 +70,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.linalg import solve_continuous_lyapunov
 
 from scanvib.analysis.stability import a_z, error_dynamics, gs_coefficients
 from scanvib.config.params import Config
@@ -250,6 +249,8 @@ def solve_lyapunov(M: np.ndarray, Q: np.ndarray, refine: int = 4) -> tuple[np.nd
     def resid(P: np.ndarray) -> np.ndarray:
         Pl = P.astype(np.longdouble)
         return (Pl @ M + M.T @ Pl + Q).astype(float)
+
+    from scipy.linalg import solve_continuous_lyapunov  # lazy: ~0.3 s of start-up
 
     P = solve_continuous_lyapunov(M.T, -Q)  # solves Mᵀ P + P M = −Q
     P = 0.5 * (P + P.T)

@@ -102,18 +102,18 @@ def build_parser() -> argparse.ArgumentParser:
     p = command(
         "robustness",
         studies.cmd_robustness,
-        "Monte Carlo over plant mismatch (default preset: mems)",
+        "Monte Carlo over plant mismatch (default preset: mems, 30 s scans)",
         preset="mems",
     )
     p.add_argument("--out", metavar="DIR", required=True, help="output folder")
     p.add_argument("--runs", type=int, default=300, metavar="N", help="number of runs")
     p.add_argument("--spread", type=float, default=0.3, metavar="S", help="± relative spread")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the draws")
-    p.add_argument("--workers", type=int, metavar="N", help="processes (default: all cores)")
+    p.add_argument("--workers", type=int, metavar="N", help="numba threads (default: all cores)")
     p = command(
         "compare",
         studies.cmd_compare,
-        "every method on every scenario: table, plots, advice",
+        "every method on every scenario: table, plots, advice (default: 30 s scans)",
     )
     p.add_argument("--out", metavar="DIR", required=True, help="output folder")
     p.add_argument(

@@ -74,11 +74,18 @@ def cmd_robustness(args: argparse.Namespace) -> int:
 
 def cmd_compare(args: argparse.Namespace) -> int:
     from scanvib.io.files import prepare_dir
-    from scanvib.studies.compare import STUDY_SETS, run_compare, select, study_configs
+    from scanvib.studies.compare import (
+        COMPARE_DEFAULTS,
+        STUDY_SETS,
+        run_compare,
+        select,
+        study_configs,
+    )
     from scanvib.studies.compare_report import recommended, write_compare
 
     config = config_from_args(
         args,
+        COMPARE_DEFAULTS,
         fixed=STUDY_SETS,
         fixed_why="the comparison sets it for each method and scenario",
         runs=study_configs,

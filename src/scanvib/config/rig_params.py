@@ -95,7 +95,7 @@ class SensorParams(Validated):
     drive_acc_rate: float = num(0.0, "Hz", ge=0.0, doc="sample rate; 0 = controller's")
     head_acc_rate: float = num(0.0, "Hz", ge=0.0, doc="sample rate; 0 = controller's")
     encoder_resolution: float = num(0.0, "m/s", ge=0.0, doc="velocity quantization")
-    seed: int = integer(0, "1", ge=0, doc="noise seed")
+    seed: int = integer(0, "1", ge=0, le=2**63 - 1, doc="noise seed")
     calibrate_bias: bool = flag(True, "standstill offset calibration before the scan")
     calibration_time: float = num(0.5, "s", ge=0.0, doc="standstill calibration length")
 

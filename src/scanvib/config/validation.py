@@ -41,8 +41,28 @@ def flag(default: bool, doc: str = "") -> Any:
     return field(default=default, metadata={"kind": "bool", "doc": doc})
 
 
-def integer(default: int, unit: str, *, ge: int, doc: str = "") -> Any:
-    return field(default=default, metadata={"kind": "int", "unit": unit, "ge": ge, "doc": doc})
+def integer(default: int, unit: str, *, ge: int, le: int | None = None, doc: str = "") -> Any:
+    meta = {"kind": "int", "unit": unit, "ge": ge, "le": le, "doc": doc}
+    return field(default=default, metadata=meta)
+
+
+def _integer(where: str, value: Any, meta: dict[str, Any]) -> int | None:
+    """An exact integer (a Python int or its decimal text, not rounded through a float)
+    checked against the field's bounds; None if ``value`` is neither."""
+    if isinstance(value, str):
+        try:
+            value = int(value.strip())
+        except ValueError:
+            return None
+    if isinstance(value, bool) or not isinstance(value, int):
+        return None
+    ge, le = meta["ge"], meta.get("le")
+    if value < ge or (le is not None and value > le):
+        upper = f" and <= {le}" if le is not None else ""
+        raise ParameterError(
+            f"{where} = {value!r} is out of range; allowed: an integer >= {ge}{upper}"
+        )
+    return value
 
 
 def choice(default: str, choices: tuple[str, ...], doc: str = "") -> Any:
@@ -97,6 +117,8 @@ def coerce_value(section: str, name: str, meta: dict[str, Any], value: Any) -> A
         raise ParameterError(f"{where} = {value!r} is invalid; allowed: a string")
     if kind == "optional_float" and (value is None or value == MATCHED):
         return None
+    if kind == "int" and (exact := _integer(where, value, meta)) is not None:
+        return exact
     if isinstance(value, bool) or not isinstance(value, int | float):
         try:
             value = float(str(value))
@@ -107,9 +129,12 @@ def coerce_value(section: str, name: str, meta: dict[str, Any], value: Any) -> A
             ) from None
     value = float(value)
     if kind == "int":
-        if not math.isfinite(value) or value != int(value) or value < meta["ge"]:
+        le = meta.get("le")
+        if (not math.isfinite(value) or value != int(value) or value < meta["ge"]
+                or (le is not None and value > le)):  # fmt: skip
+            upper = f" and <= {le}" if le is not None else ""
             raise ParameterError(
-                f"{where} = {value!r} is out of range; allowed: an integer >= {meta['ge']}"
+                f"{where} = {value!r} is out of range; allowed: an integer >= {meta['ge']}{upper}"
             )
         return int(value)
     gt, ge, le = meta.get("gt"), meta.get("ge"), meta.get("le")

@@ -6,7 +6,7 @@
 :class:`ControllerState`: the state vector c, the fault monitor's record
 (:data:`HEALTH_DTYPE`), the accelerometer offsets and a work vector. It is
 the one implementation used by the simulator
-(:func:`scanvib.sim.hybrid.hybrid_kernel`), by log replay and to make the C
+(:func:`scanvib.sim.rig_loop.hybrid_kernel`), by log replay and to make the C
 export's test vectors; :class:`Controller` wraps it in a small object with
 ``reset()``, ``calibrate()`` and ``step()`` that allocates nothing per step,
 and ``run()`` / ``trace()``, which step through many samples in one compiled

@@ -55,7 +55,6 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from scipy.optimize import fsolve
 
 from scanvib.errors import ParameterError
 
@@ -312,6 +311,8 @@ def _ei_solution(n: int, zeta: float, vtol: float) -> tuple[np.ndarray, np.ndarr
         z = min(zeta, done + step)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)
+            from scipy.optimize import fsolve  # lazy: scipy.optimize costs ~0.4 s of start-up
+
             y = fsolve(_ei_equations, x, args=(z, vtol, n), xtol=1e-14)
             good = _valid(y, n) and np.max(np.abs(_ei_equations(y, z, vtol, n))) < 1e-12
         if good:

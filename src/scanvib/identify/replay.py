@@ -51,7 +51,7 @@ fault      0/1     the sensor-fault fallback was active
 
 Each row's signals are those the controller held when it computed u[k]
 (state before the step, readings of sample k), as
-:func:`scanvib.sim.hybrid.hybrid_kernel` records them.
+:func:`scanvib.sim.rig_loop.hybrid_kernel` records them.
 """
 
 from __future__ import annotations

@@ -305,16 +305,20 @@ def _sampled(
     batch = prepare_sampled(configs, sampled, designs, shapers, metrics, trajectories is not None)
     for i, exc in batch.refused.items():
         _record_failure(i, exc, metrics, diverged, trajectories, why, failure)
-    fail, rows = run_sampled(batch, parallel=parallel)
+    fail, rows, outs = run_sampled(batch, parallel=parallel)
+    if outs is None:
+        return
     for k, i in enumerate(batch.index):
+        metrics[i] = outs.metrics[k]
         if fail[k] >= 0:
             diverged[i] = failure_time(batch, k, int(fail[k]))
             why[i] = DIVERGED
             failure[i] = KERNEL_TEXT[DIVERGED]
             metrics[i] = math.nan
         if trajectories is not None:  # a run that diverged keeps no rows, as a single run
+            a = int(outs.rows_offset[k])
             ok = fail[k] < 0
-            trajectories[i] = batch.outputs[k].rows[: rows[k]] if ok else np.empty((0, N_OUT))
+            trajectories[i] = outs.rows[a : a + rows[k]] if ok else np.empty((0, N_OUT))
 
 
 def _record_failure(

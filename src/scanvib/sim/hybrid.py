@@ -127,6 +127,7 @@ def hybrid_case(
     *,
     taps: tuple[np.ndarray, np.ndarray] | None = None,
     surface: SurfaceTable | None = None,
+    params: np.ndarray | None = None,
 ) -> HybridCase:
     """The kernel's inputs for ``config`` under ``d`` (nothing of size O(duration) is built).
 
@@ -143,6 +144,9 @@ def hybrid_case(
         An input shaper on the command (:meth:`scanvib.discrete.shapers.Shaper.taps`).
     surface : SurfaceTable, optional
         The plate's table, if already built (a batch shares it between runs).
+    params : numpy.ndarray, optional
+        Shape (1,): ``pack_table([config])``, if already built (a batch packs all
+        its runs at once).
     """
     ctrl, sim = config.controller, config.simulation
     rate = 1.0 / d.period
@@ -158,7 +162,7 @@ def hybrid_case(
         save_every=int(sim.save_every),
     )
     return HybridCase(
-        params=pack_table([config]),
+        params=pack_table([config]) if params is None else params,
         design=d.record(),
         sensors=sens,
         surface=disturbance_table(config.surface) if surface is None else surface,

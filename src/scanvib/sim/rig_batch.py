@@ -35,16 +35,16 @@ from typing import NamedTuple
 import numba
 import numpy as np
 from numba import njit, prange
-from numba.typed import List
 
 from scanvib.config.params import Config
 from scanvib.discrete.sampled import DiscreteDesign, design_discrete
 from scanvib.discrete.shapers import Shaper
-from scanvib.model.loop import N_OUT, n_saved
+from scanvib.model.loop import N_OUT, n_saved, pack_table
 from scanvib.rig.surface import SurfaceTable, disturbance_table
 from scanvib.sim.hybrid import case_window, hybrid_case, sampled_refusal
 from scanvib.sim.preflight import preflight
 from scanvib.sim.rig_loop import HybridCase, HybridOutputs, run_case
+from scanvib.sim.rig_tables import SampledOutputs, SampledTables, case_at, outputs_at, stack_cases
 
 __all__ = ["SampledBatch", "is_sampled", "prepare_sampled", "run_sampled"]
 
@@ -64,7 +64,11 @@ class SampledBatch(NamedTuple):
     cases : list of HybridCase
         The kernel's inputs, one per prepared run.
     outputs : list of HybridOutputs
-        Where each prepared run writes its metrics (and rows, if kept).
+        Each prepared run's metric row and window (and rows buffer, if kept).
+    plates : list of SurfaceTable
+        The distinct plates.
+    plate_of : list of int
+        The plate of each prepared run.
     refused : dict
         Batch position → the exception of a run that cannot start (a failed
         or refused run, as a single run would raise it).
@@ -73,6 +77,8 @@ class SampledBatch(NamedTuple):
     index: list[int]
     cases: list[HybridCase]
     outputs: list[HybridOutputs]
+    plates: list[SurfaceTable]
+    plate_of: list[int]
     refused: dict[int, Exception]
 
 
@@ -118,9 +124,10 @@ def prepare_sampled(
     """
     own: dict[tuple[object, ...], DiscreteDesign] = {}
     checked: dict[tuple[object, ...], Exception | None] = {}
-    plates: dict[object, SurfaceTable] = {}
-    batch = SampledBatch([], [], [], {})
-    for i in positions:
+    plates: dict[object, int] = {}
+    batch = SampledBatch([], [], [], [], [], {})
+    packed = pack_table([configs[i] for i in positions])  # one record table for all runs
+    for k, i in enumerate(positions):
         config, given = configs[i], designs[i]
         if given is None:
             key = _design_key(config)
@@ -136,10 +143,17 @@ def prepare_sampled(
             batch.refused[i] = refusal
             continue
         if config.surface not in plates:
-            plates[config.surface] = disturbance_table(config.surface)
+            plates[config.surface] = len(batch.plates)
+            batch.plates.append(disturbance_table(config.surface))
         shaper = shapers[i]
         taps = shaper.taps(d.period) if shaper is not None else None
-        case = hybrid_case(config, d, taps=taps, surface=plates[config.surface])
+        case = hybrid_case(
+            config,
+            d,
+            taps=taps,
+            surface=batch.plates[plates[config.surface]],
+            params=packed[k : k + 1],
+        )
         kept = n_saved(case.run.n * case.run.n_sub, case.run.save_every) if keep else 0
         out = HybridOutputs(
             np.empty((kept, N_OUT)),
@@ -149,53 +163,63 @@ def prepare_sampled(
             case_window(config, case),
         )
         batch.index.append(i)
+        batch.plate_of.append(plates[config.surface])
         batch.cases.append(case)
         batch.outputs.append(out)
     return batch
 
 
 @njit(cache=True)
-def _sampled_at(cases: List, outputs: List, fail: np.ndarray, rows: np.ndarray, r: int) -> None:
-    """Run ``r``: its records into its outputs (a function of its own, see batch._run_at)."""
-    n_rows, failed = run_case(cases[r], outputs[r])
+def _sampled_at(
+    t: SampledTables, o: SampledOutputs, fail: np.ndarray, rows: np.ndarray, r: int
+) -> None:
+    """Run ``r``: its records into its outputs (a function of its own, see
+    :func:`scanvib.sim.ode_batch.batch_parallel`)."""
+    n_rows, failed = run_case(case_at(t, r), outputs_at(o, r))
     fail[r] = failed
     rows[r] = n_rows
 
 
 @njit(parallel=True, cache=True)
-def _sampled_parallel(cases: List, outputs: List, fail: np.ndarray, rows: np.ndarray) -> None:
-    for r in prange(len(cases)):
-        _sampled_at(cases, outputs, fail, rows, np.int64(r))  # prange counts in uint64
+def _sampled_parallel(
+    t: SampledTables, o: SampledOutputs, fail: np.ndarray, rows: np.ndarray
+) -> None:
+    for r in prange(fail.size):
+        _sampled_at(t, o, fail, rows, np.int64(r))  # prange counts in uint64
 
 
 @njit(cache=True)
-def _sampled_serial(cases: List, outputs: List, fail: np.ndarray, rows: np.ndarray) -> None:
-    for r in range(len(cases)):
-        _sampled_at(cases, outputs, fail, rows, r)
+def _sampled_serial(
+    t: SampledTables, o: SampledOutputs, fail: np.ndarray, rows: np.ndarray
+) -> None:
+    for r in range(fail.size):
+        _sampled_at(t, o, fail, rows, r)
 
 
-def run_sampled(batch: SampledBatch, *, parallel: bool) -> tuple[np.ndarray, np.ndarray]:
-    """Integrate the prepared runs; (fail, rows) per prepared run.
+def run_sampled(
+    batch: SampledBatch, *, parallel: bool
+) -> tuple[np.ndarray, np.ndarray, SampledOutputs | None]:
+    """Integrate the prepared runs; (fail, rows, outputs) per prepared run.
 
     ``fail`` is -1 for a run that finished, else the sample at which it left
     the divergence bound (its metrics are then NaN); ``rows`` the output rows
-    it made.
+    it made; ``outputs`` the metrics (one row per prepared run) and kept rows.
     """
     n = len(batch.cases)
     fail = np.full(n, -1, dtype=np.int64)
     rows = np.zeros(n, dtype=np.int64)
     if n == 0:
-        return fail, rows
-    cases, outputs = List(batch.cases), List(batch.outputs)
+        return fail, rows, None
+    tables, outs = stack_cases(batch.cases, batch.plates, batch.plate_of, batch.outputs)
     if parallel:
         old_chunk = numba.set_parallel_chunksize(1)  # dynamic: runs may differ in cost
         try:
-            _sampled_parallel(cases, outputs, fail, rows)
+            _sampled_parallel(tables, outs, fail, rows)
         finally:
             numba.set_parallel_chunksize(old_chunk)
     else:
-        _sampled_serial(cases, outputs, fail, rows)
-    return fail, rows
+        _sampled_serial(tables, outs, fail, rows)
+    return fail, rows, outs
 
 
 def failure_time(batch: SampledBatch, k: int, fail: int) -> float:

@@ -69,6 +69,7 @@ from scanvib.sim.borrowing import borrow
 from scanvib.sim.metrics import (
     N_ACC,
     N_METRICS,
+    Hull,
     MetricWindow,
     metrics_add,
     metrics_finish,
@@ -280,6 +281,7 @@ class _Work(NamedTuple):
     command: np.ndarray
     row: np.ndarray
     acc: np.ndarray
+    hull: Hull
 
 
 @njit(cache=True, inline="always")
@@ -330,7 +332,7 @@ def hybrid_kernel(
         raw=np.zeros(3), frozen=np.zeros(3), m=np.zeros(N_MEAS), y=np.zeros(N_PLANT),
         rk=scratch(RK4, N_PLANT), true_acc=np.zeros(2), held=np.zeros(2),
         index=np.zeros(2, dtype=np.int64), command=command_scratch(cmd), row=np.empty(N_OUT),
-        acc=np.zeros(N_ACC),
+        acc=np.zeros(N_ACC), hull=new_hull(),
     )  # fmt: skip
     return _hybrid_core(p, design, model, surface, fault, cmd, run, state, out, work)
 
@@ -374,7 +376,7 @@ def _hybrid_core(
     n, n_sub = run.n, run.n_sub
     measure = out.metrics.shape[0] > 0
     samples = out.samples.shape[0] > 0
-    hull = new_hull()
+    hull = Hull(borrow(work.hull.upper), borrow(work.hull.lower))  # a grown hull is owned
     metrics_start(acc)
     u_applied = design.initial_u
     u_prev = design.initial_u

@@ -85,6 +85,7 @@ from scanvib.sim.metrics import METRIC_NAMES, SETTLING_BAND, compute_metrics, rm
 from scanvib.sim.simulate import SimulationResult
 
 __all__ = [
+    "COMPARE_DEFAULTS",
     "DEFAULT_RATE",
     "EI_VTOL",
     "EXTRA_NAMES",
@@ -121,6 +122,9 @@ __all__ = [
 
 #: Sample rate of every method when the base configuration is continuous, Hz.
 DEFAULT_RATE = 1000.0
+#: The comparison's own defaults over the preset's: 30 s scans (a 3 s window hides
+#: the limit cycles that build up under the dead zone); the raster scenario runs its job.
+COMPARE_DEFAULTS: dict[str, dict[str, float]] = {"simulation": {"duration": 30.0}}
 #: The mode-frequency errors of scenario 3 (plant f_n / model f_n − 1).
 MODE_ERRORS = (-0.2, 0.2)
 #: Vibration tolerance of the EI shaper.

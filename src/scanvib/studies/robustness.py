@@ -93,10 +93,11 @@ __all__ = [
 #: The plant ratios that are perturbed.
 RATIOS = ("bt_mt", "ct_mt", "ks_ms", "cs_ms", "d")
 #: Defaults: the experiment's (preset ``mems``, V_d = 0.06 m/s, random plate,
-#: u_max = 0.3) with 3 s runs, scan window from 1 s.
+#: u_max = 0.3) with 30 s scans, scan window from 1 s (a 3 s window hides the
+#: limit cycles that build up under the dead zone).
 ROBUSTNESS_DEFAULTS: dict[str, dict[str, Any]] = {
     **EXPERIMENT_DEFAULTS,
-    "simulation": {"duration": 3.0, "window_start": 1.0},
+    "simulation": {"duration": 30.0, "window_start": 1.0},
 }
 #: The config fields the study sets itself in every Monte Carlo run: the sensor
 #: seed, drawn for each run from ``--seed`` (``sensors.seed`` would set only the
