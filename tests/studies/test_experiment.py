@@ -19,7 +19,7 @@ from scanvib.cli import build_parser
 from scanvib.cli.common import config_from_args
 from scanvib.config.sources import build
 from scanvib.rig.surface import disturbance_table
-from scanvib.sim.metrics import METRIC_NAMES, compute_metrics
+from scanvib.sim.metrics import METRIC_NAMES, NONE_WHEN_NAN, compute_metrics
 from scanvib.studies.experiment import (
     EXPERIMENT_DEFAULTS,
     PAIRS,
@@ -65,7 +65,7 @@ def test_short_study_gives_finite_metrics(exp) -> None:  # type: ignore[no-untyp
     for run_ in exp.runs:
         m = exp.metrics[run_.name]
         for key, value in m.items():
-            if key in ("settling_time", "reduction_db") and value is None:
+            if key in (*NONE_WHEN_NAN, "reduction_db") and value is None:
                 continue
             assert value is not None and math.isfinite(value), (run_.name, key, value)
     assert len(exp.seeds) == 2

@@ -87,7 +87,7 @@ class BatchResult:
     Attributes
     ----------
     metrics : numpy.ndarray
-        Shape (N, 8), columns :data:`scanvib.sim.metrics.METRIC_NAMES`, SI units;
+        Shape (N, N_METRICS), columns :data:`scanvib.sim.metrics.METRIC_NAMES`, SI units;
         NaN for an unsettled ``settling_time`` and for every metric of a
         diverged run.
     diverged_at : numpy.ndarray
@@ -302,7 +302,7 @@ def _sampled(
     """The sampled runs through the rig-loop batch kernel (:mod:`scanvib.sim.rig_batch`)."""
     if not sampled:
         return
-    batch = prepare_sampled(configs, sampled, designs, shapers, metrics, trajectories is not None)
+    batch = prepare_sampled(configs, sampled, designs, shapers, trajectories is not None)
     for i, exc in batch.refused.items():
         _record_failure(i, exc, metrics, diverged, trajectories, why, failure)
     fail, rows, outs = run_sampled(batch, parallel=parallel)

@@ -21,9 +21,18 @@ metric                        unit    definition
 ``u_energy``                  —·s     ∫u² dt over the whole run (trapezoid)
 ``vib_rms_tail``              m/s²    RMS of x̃̈_s over the window's tail
 ``speed_error_rms``           m/s     RMS of ẋ_t - v_td over the window
+``limit_cycle``               —       1.0 if ẋ_t - v_td holds a sustained
+                                      periodic oscillation over the tail, else
+                                      0.0 (:mod:`scanvib.sim.limit_cycle`)
+``limit_cycle_freq``          Hz      its frequency, 1 / mean period
+                                      (``None``: no limit cycle)
+``limit_cycle_amp``           m/s     its amplitude, the mean over its cycles of
+                                      half the peak-to-peak of ẋ_t - v_td
+                                      (``None``: no limit cycle)
 ============================ ======= ==========================================
 
-All metrics are taken on the output samples (every ``save_every``-th step).
+``None`` is NaN in a metrics vector (:data:`NONE_WHEN_NAN`). All metrics are
+taken on the output samples (every ``save_every``-th step).
 An empty scan window (or tail) gives NaN for the RMS and peak metrics over it
 and 0 for ``rel_pos_pp_detrended``.
 
@@ -39,7 +48,8 @@ Every metric is a streaming reduction. The detrended peak-to-peak needs the
 least-squares line before the residuals can be ranked; :mod:`scanvib.sim.line_fit`
 does it exactly in bounded memory (compensated sums for the line, the convex
 hulls of the points for the extreme residuals), so a run of any length is
-measured in a few kB.
+measured in a few kB. The limit-cycle detector keeps running sums only
+(:mod:`scanvib.sim.limit_cycle`, where its rule and thresholds are stated).
 """
 
 from __future__ import annotations
@@ -51,6 +61,7 @@ import numpy as np
 from numba import njit
 
 from scanvib.model.loop import COLUMNS
+from scanvib.sim.limit_cycle import CYCLE_SLOTS, cycle_add, cycle_gate, cycle_stats, cycle_verdict
 from scanvib.sim.line_fit import (
     HULL_CAPACITY,
     LINE_SLOTS,
@@ -66,6 +77,7 @@ from scanvib.sim.results import SimulationResult
 __all__ = [
     "HULL_CAPACITY",
     "METRIC_NAMES",
+    "NONE_WHEN_NAN",
     "N_ACC",
     "N_METRICS",
     "SETTLING_BAND",
@@ -101,8 +113,14 @@ METRIC_NAMES = (
     "u_energy",
     "vib_rms_tail",
     "speed_error_rms",
+    "limit_cycle",
+    "limit_cycle_freq",
+    "limit_cycle_amp",
 )
 N_METRICS = len(METRIC_NAMES)
+
+#: Metrics whose NaN means "did not happen": ``None`` in :func:`metrics_dict`.
+NONE_WHEN_NAN = ("settling_time", "limit_cycle_freq", "limit_cycle_amp")
 
 #: Settling band, as a fraction of V_d.
 SETTLING_BAND = 0.02
@@ -114,12 +132,14 @@ _T, _VEL, _POS, _ACC, _U, _REF = (
     COLUMNS.index(name) for name in ("t", "drive_vel", "rel_pos", "rel_acc", "u", "ref_vel")
 )
 
-# Accumulator layout (one float vector per run); the line fit has its own slots from _LINE.
+# Accumulator layout (one float vector per run); the line fit has its own slots from _LINE,
+# the limit-cycle detector from _CYCLE.
 _N, _T_PREV, _U2_PREV, _U_ENERGY, _U_MAX, _ERR_MAX, _VEL_LAST = 0, 1, 2, 3, 4, 5, 6
 _SETTLE, _PENDING, _N_WIN, _SUM_SQ, _PEAK = 7, 8, 9, 10, 11
 _N_TAIL, _SUM_SQ_TAIL, _SUM_SQ_ERR = 12, 13, 14
 _LINE = 15
-N_ACC = _LINE + LINE_SLOTS
+_CYCLE = _LINE + LINE_SLOTS
+N_ACC = _CYCLE + CYCLE_SLOTS
 
 
 class MetricWindow(NamedTuple):
@@ -296,6 +316,7 @@ def metrics_add(acc: np.ndarray, row: np.ndarray, win: MetricWindow, hull: Hull)
         if t >= win.tail_start:
             acc[_N_TAIL] += 1.0
             acc[_SUM_SQ_TAIL] += a * a
+            cycle_add(acc, _CYCLE, t, err, cycle_gate(win.start, win.tail_start, win.speed))
         acc[_N_WIN] += 1.0
         line_add(acc, _LINE, t, row[_POS], hull)
 
@@ -304,7 +325,8 @@ def metrics_add(acc: np.ndarray, row: np.ndarray, win: MetricWindow, hull: Hull)
 def metrics_finish(acc: np.ndarray, win: MetricWindow, hull: Hull, out: np.ndarray) -> None:
     """Write the metrics, in :data:`METRIC_NAMES` order, into ``out``.
 
-    ``settling_time`` is NaN when the run has not settled.
+    ``settling_time`` is NaN when the run has not settled; ``limit_cycle_freq`` and
+    ``limit_cycle_amp`` are NaN when there is no limit cycle.
 
     Examples
     --------
@@ -325,6 +347,7 @@ def metrics_finish(acc: np.ndarray, win: MetricWindow, hull: Hull, out: np.ndarr
     n_tail = acc[_N_TAIL]
     out[8] = math.sqrt(acc[_SUM_SQ_TAIL] / n_tail) if n_tail > 0 else math.nan
     out[9] = math.sqrt(acc[_SUM_SQ_ERR] / n_win) if n_win > 0 else math.nan
+    out[10], out[11], out[12] = cycle_verdict(cycle_stats(acc, _CYCLE), win.speed)
 
 
 @njit(cache=True)
@@ -371,17 +394,23 @@ def detrended_ptp(t: np.ndarray, x: np.ndarray, n: int) -> float:
 
 
 def metrics_dict(values: np.ndarray) -> dict[str, float | None]:
-    """Metric name → value from a metrics vector (NaN settling time → ``None``).
+    """Metric name → value from a metrics vector.
+
+    NaN for "did not happen" (:data:`NONE_WHEN_NAN`: no settling, no limit
+    cycle) becomes ``None``; any other NaN stays NaN.
 
     Examples
     --------
     >>> m = metrics_dict(np.arange(float(N_METRICS)))
     >>> m["vib_rms"], m["speed_error_rms"]
     (0.0, 9.0)
+    >>> metrics_dict(np.full(N_METRICS, np.nan))["limit_cycle_amp"] is None
+    True
     """
     out: dict[str, float | None] = {k: float(v) for k, v in zip(METRIC_NAMES, values, strict=True)}
-    if math.isnan(out["settling_time"]):  # type: ignore[arg-type]
-        out["settling_time"] = None
+    for k in NONE_WHEN_NAN:
+        if math.isnan(out[k]):  # type: ignore[arg-type]
+            out[k] = None
     return out
 
 
@@ -442,7 +471,7 @@ def compute_metrics(result: SimulationResult) -> dict[str, float | None]:
     Returns
     -------
     dict
-        Metric name → value (``settling_time`` may be ``None``).
+        Metric name → value (those of :data:`NONE_WHEN_NAN` may be ``None``).
 
     Examples
     --------

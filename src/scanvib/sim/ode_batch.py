@@ -30,6 +30,7 @@ from scanvib.model.loop import N_OUT, N_STATES, initial_state, is_saved, output_
 from scanvib.sim.borrowing import borrow
 from scanvib.sim.metrics import (
     N_ACC,
+    Hull,
     make_window,
     metrics_add,
     metrics_finish,
@@ -106,6 +107,7 @@ class _Scratch(NamedTuple):
 
     work: np.ndarray
     acc: np.ndarray
+    hull: Hull
 
 
 @njit(cache=True)
@@ -118,7 +120,7 @@ def _run_core(
     traj = borrow(traj_)
     n_steps, save_every, dt, bound = run.n_steps, run.save_every, run.dt, run.bound
     win = make_window(run.window_start, n_steps * dt, p.speed)
-    hull = new_hull()
+    hull = Hull(borrow(scratch.hull.upper), borrow(scratch.hull.lower))  # a grown one is owned
     rk, row = work[: RK4.b.size + 1], work[RK4.b.size + 1]
     metrics_start(acc)
     if keep:
@@ -157,7 +159,9 @@ def _run_one(
         out[:] = math.nan
         return 0, 0, verdict
     y = y0.copy()
-    scratch = _Scratch(np.empty((RK4.b.size + 2, max(N_STATES, N_OUT))), np.empty(N_ACC))
+    scratch = _Scratch(
+        np.empty((RK4.b.size + 2, max(N_STATES, N_OUT))), np.empty(N_ACC), new_hull()
+    )
     fail, rows = _run_core(y, p, run, scratch, traj, keep, out)
     return fail, rows, OK if fail < 0 else DIVERGED
 

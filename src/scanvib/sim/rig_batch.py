@@ -39,11 +39,12 @@ from numba import njit, prange
 from scanvib.config.params import Config
 from scanvib.discrete.sampled import DiscreteDesign, design_discrete
 from scanvib.discrete.shapers import Shaper
-from scanvib.model.loop import N_OUT, n_saved, pack_table
+from scanvib.model.loop import n_saved, pack_table
 from scanvib.rig.surface import SurfaceTable, disturbance_table
 from scanvib.sim.hybrid import case_window, hybrid_case, sampled_refusal
+from scanvib.sim.metrics import MetricWindow
 from scanvib.sim.preflight import preflight
-from scanvib.sim.rig_loop import HybridCase, HybridOutputs, run_case
+from scanvib.sim.rig_loop import HybridCase, run_case
 from scanvib.sim.rig_tables import SampledOutputs, SampledTables, case_at, outputs_at, stack_cases
 
 __all__ = ["SampledBatch", "is_sampled", "prepare_sampled", "run_sampled"]
@@ -63,8 +64,10 @@ class SampledBatch(NamedTuple):
         Position of each prepared run in the whole batch.
     cases : list of HybridCase
         The kernel's inputs, one per prepared run.
-    outputs : list of HybridOutputs
-        Each prepared run's metric row and window (and rows buffer, if kept).
+    windows : list of MetricWindow
+        Each prepared run's metric window.
+    kept : list of int
+        Output rows each prepared run keeps (0: metrics only).
     plates : list of SurfaceTable
         The distinct plates.
     plate_of : list of int
@@ -76,7 +79,8 @@ class SampledBatch(NamedTuple):
 
     index: list[int]
     cases: list[HybridCase]
-    outputs: list[HybridOutputs]
+    windows: list[MetricWindow]
+    kept: list[int]
     plates: list[SurfaceTable]
     plate_of: list[int]
     refused: dict[int, Exception]
@@ -105,7 +109,6 @@ def prepare_sampled(
     positions: Sequence[int],
     designs: Sequence[DiscreteDesign | None],
     shapers: Sequence[Shaper | None],
-    metrics: np.ndarray,
     keep: bool,
 ) -> SampledBatch:
     """Prepare the sampled runs at ``positions`` of a batch.
@@ -117,15 +120,13 @@ def prepare_sampled(
         input shapers (None: none).
     positions : sequence of int
         The sampled runs among them.
-    metrics : numpy.ndarray
-        Shape (len(configs), N_METRICS): each run writes its row.
     keep : bool
         Also keep every run's output rows.
     """
     own: dict[tuple[object, ...], DiscreteDesign] = {}
     checked: dict[tuple[object, ...], Exception | None] = {}
     plates: dict[object, int] = {}
-    batch = SampledBatch([], [], [], [], [], {})
+    batch = SampledBatch([], [], [], [], [], [], {})
     packed = pack_table([configs[i] for i in positions])  # one record table for all runs
     for k, i in enumerate(positions):
         config, given = configs[i], designs[i]
@@ -154,18 +155,11 @@ def prepare_sampled(
             surface=batch.plates[plates[config.surface]],
             params=packed[k : k + 1],
         )
-        kept = n_saved(case.run.n * case.run.n_sub, case.run.save_every) if keep else 0
-        out = HybridOutputs(
-            np.empty((kept, N_OUT)),
-            np.zeros(kept, dtype=np.int8),
-            np.zeros((0, 6)),
-            metrics[i],
-            case_window(config, case),
-        )
         batch.index.append(i)
         batch.plate_of.append(plates[config.surface])
         batch.cases.append(case)
-        batch.outputs.append(out)
+        batch.windows.append(case_window(config, case))
+        batch.kept.append(n_saved(case.run.n * case.run.n_sub, case.run.save_every) if keep else 0)
     return batch
 
 
@@ -210,7 +204,7 @@ def run_sampled(
     rows = np.zeros(n, dtype=np.int64)
     if n == 0:
         return fail, rows, None
-    tables, outs = stack_cases(batch.cases, batch.plates, batch.plate_of, batch.outputs)
+    tables, outs = stack_cases(batch.cases, batch.plates, batch.plate_of, batch.windows, batch.kept)
     if parallel:
         old_chunk = numba.set_parallel_chunksize(1)  # dynamic: runs may differ in cost
         try:

@@ -28,7 +28,7 @@ from scanvib.model.loop import N_OUT
 from scanvib.rig.scan import CommandSpec
 from scanvib.rig.sensors import ACCEL_DTYPE, SensorModel
 from scanvib.rig.surface import SurfaceTable
-from scanvib.sim.metrics import MetricWindow
+from scanvib.sim.metrics import N_METRICS, MetricWindow
 from scanvib.sim.rig_loop import FaultRecord, HybridCase, HybridOutputs, HybridRun
 
 __all__ = ["SampledOutputs", "SampledTables", "case_at", "outputs_at", "stack_cases"]
@@ -153,12 +153,13 @@ def stack_cases(
     cases: Sequence[HybridCase],
     plates: Sequence[SurfaceTable],
     plate_of: Sequence[int],
-    outputs: Sequence[HybridOutputs],
+    windows: Sequence[MetricWindow],
+    kept: Sequence[int],
 ) -> tuple[SampledTables, SampledOutputs]:
-    """The records of prepared runs (each on plate ``plates[plate_of[i]]``) as tables.
+    """The records of prepared runs as tables, and their output buffers.
 
-    ``outputs[i]`` gives run i's metric row (a view into the batch's metrics),
-    its window and, if not empty, its rows and flags buffers.
+    Run i runs on ``plates[plate_of[i]]``, is measured over ``windows[i]`` and
+    keeps ``kept[i]`` output rows (0: metrics only).
     """
     d = [c.design for c in cases]
     s = [c.sensors for c in cases]
@@ -167,8 +168,8 @@ def stack_cases(
     taps[1:] = np.cumsum([c.lags.size for c in cm])
     starts = np.zeros(len(plates) + 1, dtype=np.int64)
     starts[1:] = np.cumsum([p.accel.size for p in plates])
-    kept = np.zeros(len(cases) + 1, dtype=np.int64)
-    kept[1:] = np.cumsum([o.rows.shape[0] for o in outputs])
+    rows_at = np.zeros(len(cases) + 1, dtype=np.int64)
+    rows_at[1:] = np.cumsum(kept)
     tables = SampledTables(
         params=np.concatenate([c.params for c in cases]),
         Ad=_stack([x.Ad for x in d]), Bd=_stack([x.Bd for x in d]),
@@ -195,11 +196,11 @@ def stack_cases(
         work=np.zeros((len(cases), cases[0].state.work.size)),
     )  # fmt: skip
     outs = SampledOutputs(
-        metrics=np.stack([o.metrics for o in outputs]),
-        rows=np.empty((int(kept[-1]), N_OUT)),
-        flags=np.zeros(int(kept[-1]), dtype=np.int8),
-        rows_offset=kept,
-        window=_stack([tuple(o.window) for o in outputs]),
+        metrics=np.full((len(cases), N_METRICS), np.nan),
+        rows=np.empty((int(rows_at[-1]), N_OUT)),
+        flags=np.zeros(int(rows_at[-1]), dtype=np.int8),
+        rows_offset=rows_at,
+        window=_stack([tuple(w) for w in windows]),
     )
     return tables, outs
 
