@@ -26,7 +26,6 @@ results go to ``bench/results/results.json`` and ``results.md`` and to stdout.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import platform
 import shutil
@@ -50,6 +49,7 @@ from sampled import (
     bench_startup_sweep,
     bench_sweep,
     compile_c,
+    timed,
 )
 from sampled_report import sampled_markdown
 from scanvib.config.params import PRESETS, Config
@@ -221,32 +221,17 @@ def bench_batch(n: int, dt: float, quick: bool) -> dict[str, Any]:
     }
 
 
-def _timed(cmd: list[str], env: dict[str, str]) -> tuple[float, int]:
-    """Wall time (s) and peak RSS (kB) of a command, measured in a fresh wrapper."""
-    wrapper = (
-        "import json, resource, subprocess, sys, time; t = time.perf_counter(); "
-        "subprocess.run(sys.argv[1:], check=True, stdout=subprocess.DEVNULL); "
-        "print(json.dumps([time.perf_counter() - t, "
-        "resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss]))"
-    )
-    done = subprocess.run(
-        [sys.executable, "-c", wrapper, *cmd], capture_output=True, text=True, env=env, check=True
-    )
-    wall, rss = json.loads(done.stdout)
-    return wall, rss
-
-
 def bench_startup() -> dict[str, Any]:
     with tempfile.TemporaryDirectory() as cache:
         env = {**os.environ, "NUMBA_CACHE_DIR": cache}
         cmd = [*SCANVIB, "simulate"]
-        compile_run, _ = _timed(cmd, env)
-        cached_run, _ = _timed(cmd, env)
+        compile_run, _ = timed(cmd, env)
+        cached_run, _ = timed(cmd, env)
         batch = [sys.executable, "-c", "from scanvib.sim.batch import simulate_many as s; "
                  "from scanvib.config.params import PRESETS as P; s([P['paper']])"]  # fmt: skip
-        batch_compile, _ = _timed(batch, env)
-        batch_cached, _ = _timed(batch, env)
-        import_only, _ = _timed([sys.executable, "-c", "import scanvib.cli"], env)
+        batch_compile, _ = timed(batch, env)
+        batch_cached, _ = timed(batch, env)
+        import_only, _ = timed([sys.executable, "-c", "import scanvib.cli"], env)
     return {
         "simulate_empty_cache_seconds": compile_run,
         "simulate_warm_cache_seconds": cached_run,
@@ -267,12 +252,12 @@ def bench_memory(full: bool) -> dict[str, Any]:
     with tempfile.TemporaryDirectory(dir=HERE) as tmp:
         env = dict(os.environ)
 
-        def sweep(name: str, alpha_count: int) -> tuple[float, int, Path]:
+        def sweep(name: str, alpha_count: int) -> tuple[float, float, Path]:
             out = Path(tmp) / f"{name}.csv"
             cmd = [*SCANVIB, "sweep", *short, "--grid", "controller.beta=100:200:1000"]
             cmd += ["--grid", f"controller.alpha=40:80:{alpha_count}", "--out", str(out)]
-            wall, rss = _timed([*cmd, "--chunk-size", "10000"], env)
-            return wall, rss, out
+            wall, rss_mb = timed([*cmd, "--chunk-size", "10000"], env)
+            return wall, rss_mb, out
 
         small_wall, small_rss, _ = sweep("small", 1)
         big_wall, big_rss, big = sweep("big", 1000)
@@ -283,10 +268,10 @@ def bench_memory(full: bool) -> dict[str, Any]:
         "runs": rows,
         "run_settings": " ".join(short),
         "wall_seconds": big_wall,
-        "peak_rss_mb": big_rss / 1024,
+        "peak_rss_mb": big_rss,
         "output_mb": size / 2**20,
         "baseline_runs": 1000,
-        "baseline_peak_rss_mb": small_rss / 1024,
+        "baseline_peak_rss_mb": small_rss,
         "baseline_wall_seconds": small_wall,
         "rss_ratio_to_baseline": big_rss / small_rss,
     }

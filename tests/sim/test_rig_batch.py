@@ -7,6 +7,7 @@ import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,6 +20,8 @@ from scanvib.sim.batch import simulate_many
 from scanvib.sim.hybrid import run_design
 from scanvib.sim.metrics import METRIC_NAMES, compute_metrics
 from scanvib.sim.simulate import simulate
+
+PLATE = Path(__file__).resolve().parents[1] / "data" / "plate.csv"
 
 
 def vector(metrics: dict[str, float | None]) -> np.ndarray:
@@ -40,6 +43,10 @@ def mixed(base: Config) -> list[Config]:
         base.with_values("controller", delay=True),
         base.with_values("surface", profile="random", seed=3),
         base.with_values("surface", profile="bumps"),
+        base.with_values("surface", profile="sine"),
+        base.with_values("surface", profile="file", file=str(PLATE), length=0.2),
+        base.with_values("plant", friction="coulomb"),
+        base.with_values("plant", friction="viscous_coulomb", friction_viscous=0.5),
         base.with_values("faults", kind="spike", start=1.1, duration=0.05),
         base.with_values("faults", kind="stuck", start=0.5, duration=0.3),
         base.with_values("scan", pattern="raster", line_length=0.02, lines=2, dwell=0.1),
