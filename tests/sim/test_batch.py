@@ -104,7 +104,7 @@ def test_reference_solver_rows_use_the_reference_path(paper: Config) -> None:
     assert batch.run_metrics(0) == single(short(paper))
 
 
-def test_sampled_controller_runs_take_the_simulate_path(paper: Config) -> None:
+def test_sampled_controller_runs_equal_their_single_runs(paper: Config) -> None:
     sampled = short(paper).with_values("controller", sample_rate=1000.0)
     batch = simulate_many([short(paper), sampled])
     assert batch.run_metrics(1) == single(sampled)

@@ -4,9 +4,10 @@
 run with ``controller.sample_rate > 0``, and every run given a design of its
 own). Each run is prepared in Python exactly as a single run
 (:func:`scanvib.sim.hybrid.hybrid_case`: the design, the calibrated sensors
-with their seeded noise streams, the plate, the fault, the command generator)
-and then the whole batch is integrated by one parallel kernel that calls
-:func:`~scanvib.sim.rig_loop.hybrid_kernel` once per run. Nothing of size
+with their seeded noise streams, the plate, the fault, the command generator),
+the records are stacked into arrays, one row per run (:mod:`scanvib.sim.rig_tables`),
+and the whole batch is integrated by one parallel kernel that calls
+:func:`~scanvib.sim.rig_loop.hybrid_kernel` once per run on its rows. Nothing of size
 O(duration) is built per run unless trajectories are asked for:
 
 - the command is generated sample by sample (:func:`scanvib.rig.scan.command_at`);
@@ -47,7 +48,7 @@ from scanvib.sim.preflight import preflight
 from scanvib.sim.rig_loop import HybridCase, run_case
 from scanvib.sim.rig_tables import SampledOutputs, SampledTables, case_at, outputs_at, stack_cases
 
-__all__ = ["SampledBatch", "is_sampled", "prepare_sampled", "run_sampled"]
+__all__ = ["SampledBatch", "failure_time", "is_sampled", "prepare_sampled", "run_sampled"]
 
 
 def is_sampled(config: Config, design: DiscreteDesign | None) -> bool:

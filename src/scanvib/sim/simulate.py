@@ -242,10 +242,11 @@ def output_times(config: Config) -> np.ndarray:
 def uses_rk4_kernel(config: Config) -> bool:
     """Whether :func:`simulate` runs ``config`` through :func:`rk4_kernel`.
 
-    :func:`scanvib.sim.batch.simulate_many` runs exactly these configurations in
-    its compiled batch kernel and hands every other one to :func:`simulate`,
-    so a new simulation path must be excluded here to keep batch results
-    equal to single runs.
+    :func:`scanvib.sim.batch.simulate_many` runs these configurations in its
+    continuous batch kernel (:mod:`scanvib.sim.ode_batch`), the sampled ones
+    in the rig-loop batch kernel (:mod:`scanvib.sim.rig_batch`) and every other
+    one through :func:`simulate`, so a new simulation path must be excluded
+    here to keep batch results equal to single runs.
     """
     return config.controller.sample_rate <= 0 and config.simulation.solver == "rk4"
 
