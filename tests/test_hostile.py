@@ -1081,7 +1081,7 @@ IGNORED_CASES = [
     pytest.param(("sweep", "--grid", "sensors.head_acc_bias=0,0.5", *SAMPLED, "--out", "s.csv"),
                  ("sensors.head_acc_bias", "sensors.enabled"), id="sweep-axis-has-no-effect"),
 ]  # fmt: skip
-# (compare --set surface.rms is not here: its 'plate' scenario runs the random plate with it.)
+# (compare --set surface.rms is not here: its 'rough' scenario runs the random plate with it.)
 
 
 @pytest.mark.parametrize(("argv", "names"), IGNORED_CASES)

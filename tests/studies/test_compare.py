@@ -26,6 +26,7 @@ from scanvib.sim.simulate import simulate
 from scanvib.studies.compare import (
     METHODS,
     Comparison,
+    Scenario,
     build_cell,
     method_config,
     run_cell,
@@ -33,16 +34,30 @@ from scanvib.studies.compare import (
     scenarios,
 )
 from scanvib.studies.compare_report import FINISH_SLACK, recommended
+from scanvib.studies.suite import build_scenario, read_scenario, shipped_folder, suite_base
 
-SCENARIOS = ("step", "plate", "mode_-20", "mode_+20", "mems", "raster")
-#: Short runs for the CLI: 1.2 s steps, a one-line 10 mm raster job.
-SHORT = ("--duration", "1.2", "--set", "simulation.window_start=0.4", "--set", "scan.lines=1",
-         "--set", "scan.line_length=0.01")  # fmt: skip
+#: The scenarios of the short CLI run (the raster job is run short in its own tests).
+SCENARIOS = ("flat", "rough", "mode_-20", "coulomb")
+#: Short runs for the CLI: 1.2 s scans.
+SHORT = ("--duration", "1.2", "--set", "simulation.window_start=0.4",
+         *(x for s in SCENARIOS for x in ("--scenario", s)))  # fmt: skip
 
 
 def short_base() -> Config:
-    cfg = PRESETS["paper"].with_values("simulation", duration=1.2, window_start=0.4)
-    return cfg.with_values("scan", lines=1, line_length=0.01)
+    """The suite's base rig (mems, 1 kHz, |u| ≤ 0.3) with 1.2 s runs."""
+    return suite_base().with_values("simulation", duration=1.2, window_start=0.4)
+
+
+def paper_short() -> Config:
+    """The paper's plant and ideal sensors, 1.2 s runs."""
+    return PRESETS["paper"].with_values("simulation", duration=1.2, window_start=0.4)
+
+
+def short_raster(base: Config) -> Scenario:
+    """The shipped raster scenario cut to one line of 10 mm."""
+    spec = read_scenario(shipped_folder() / "raster.toml")
+    scan = {"pattern": "raster", "lines": 1, "line_length": 0.01}
+    return build_scenario(dataclasses.replace(spec, overrides={"scan": scan}), base)
 
 
 @pytest.fixture(scope="module")
@@ -54,10 +69,10 @@ def written(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def test_every_method_in_a_scenario_shares_seed_limits_and_rate() -> None:
-    base = PRESETS["paper"].with_values("controller", sample_rate=500.0)
+    base = short_base().with_values("controller", sample_rate=500.0)
     base = base.with_values("actuator", u_max=0.7, rate_max=50.0)
     base = base.with_values("sensors", seed=7).with_values("surface", seed=3)
-    for scenario in scenarios(base):
+    for scenario in [*scenarios(base), short_raster(base)]:
         cells = [build_cell(scenario, m) for m in METHODS]
         for section in ("plant", "sensors", "surface", "actuator", "faults"):
             values = {json.dumps(getattr(c.config, section).to_dict()) for c in cells}
@@ -68,12 +83,10 @@ def test_every_method_in_a_scenario_shares_seed_limits_and_rate() -> None:
             assert c.design.u_max == config.actuator.u_max
             assert c.design.rate_max == 50.0
             assert c.design.period == pytest.approx(1 / 500.0, rel=0, abs=0)
-    by_name = {s.name: s for s in scenarios(base)}
-    # Section 5 has its own input limit and the MEMS sensors; the others keep the base's.
-    assert by_name["plate"].config.actuator.u_max == 0.3
-    assert by_name["step"].config.actuator.u_max == 0.7
-    for name in ("plate", "mems"):
-        s = by_name[name].config.sensors
+    # No shipped scenario changes the rig's input limit or sensors: they are the base's.
+    for scenario in scenarios(base):
+        assert scenario.config.actuator.u_max == 0.7
+        s = scenario.config.sensors
         assert s.enabled and s.head_acc_noise == PRESETS["mems"].sensors.head_acc_noise
 
 
@@ -85,7 +98,7 @@ def test_mode_error_perturbs_the_plant_and_keeps_the_nominal_designs(
     ks = PRESETS["paper"].plant.ks_ms
     f_n, zeta = math.sqrt(ks) / (2 * math.pi), 1.88 / (2 * math.sqrt(ks))  # Table 2
     for method in METHODS:
-        cell, nominal = build_cell(by_name[name], method), build_cell(by_name["step"], method)
+        cell, nominal = build_cell(by_name[name], method), build_cell(by_name["flat"], method)
         assert cell.config.plant.ks_ms == pytest.approx(ks * factor**2, rel=1e-15)
         assert cell.design_config.plant.ks_ms == ks
         for key in ("Ad", "Bd", "Cu", "Du", "Fu"):
@@ -129,10 +142,10 @@ def test_table_has_one_row_per_cell_and_matches_a_rerun(written: Path) -> None:
         for key in ("vib_rms", "vib_peak", "speed_error_max", "u_max", "vib_rms_end"):
             assert math.isfinite(float(r[key])), (r["scenario"], r["method"], key)
     # Re-run one cell from scratch and recompute its metrics.
-    scenario = {s.name: s for s in scenarios(short_base())}["plate"]
+    scenario = {s.name: s for s in scenarios(short_base())}["rough"]
     cell = build_cell(scenario, "pi_ei")
     expected = compute_metrics(run_design(cell.config, cell.design, cell.command))
-    row = next(r for r in rows if (r["scenario"], r["method"]) == ("plate", "pi_ei"))
+    row = next(r for r in rows if (r["scenario"], r["method"]) == ("rough", "pi_ei"))
     for key, value in expected.items():
         assert (float(row[key]) if row[key] else None) == value, key
 
@@ -166,9 +179,9 @@ def test_slow_passive_takes_about_twice_as_long(duration: float) -> None:
 
 def test_slow_passive_scans_the_same_path_over_twice_the_time() -> None:
     by_name = {s.name: s for s in scenarios(short_base())}
-    step = build_cell(by_name["step"], "passive_slow").config.simulation
+    step = build_cell(by_name["flat"], "passive_slow").config.simulation
     assert (step.duration, step.window_start) == (2 * 1.2, 2 * 0.4)
-    cell = build_cell(by_name["raster"], "passive_slow")
+    cell = build_cell(short_raster(short_base()), "passive_slow")
     scan, v = cell.config.scan, PRESETS["paper"].reference.speed
     moving = np.flatnonzero(cell.command != 0.0)
     # Two passes of 10 mm at V_d/2 and one dwell between them; the last dwell is at rest.
@@ -177,7 +190,7 @@ def test_slow_passive_scans_the_same_path_over_twice_the_time() -> None:
 
 
 def test_open_loop_input_is_the_section_4_passive_run_on_a_step() -> None:
-    base = short_base().with_values("controller", sample_rate=1000.0)
+    base = paper_short().with_values("controller", sample_rate=1000.0)
     cell = build_cell(scenarios(base)[0], "passive")
     mine = run_design(cell.config, cell.design, cell.command)
     theirs = simulate(base.with_values("controller", kind="passive", passive_input=None))
@@ -186,8 +199,8 @@ def test_open_loop_input_is_the_section_4_passive_run_on_a_step() -> None:
 
 
 def test_the_recommendation_follows_the_numbers() -> None:
-    cmp = run_compare(short_base(), only=["step"], methods=["paper", "pi", "passive"])
-    outcomes = cmp.outcomes["step"]
+    cmp = run_compare(paper_short(), only=["flat"], methods=["paper", "pi", "passive"])
+    outcomes = cmp.outcomes["flat"]
     pick = recommended(outcomes)
     vib = {m: o.metrics["vib_rms"] for m, o in outcomes.items()}
     fin = {m: o.metrics["finish_time"] for m, o in outcomes.items()}
@@ -198,13 +211,13 @@ def test_the_recommendation_follows_the_numbers() -> None:
     def doctored(method: str, **values: float | None) -> Comparison:
         o = outcomes[method]
         new = dict(outcomes) | {method: dataclasses.replace(o, metrics=o.metrics | values)}
-        return Comparison(cmp.base, cmp.scenarios, {"step": new})
+        return Comparison(cmp.base, cmp.scenarios, {"flat": new})
 
     other = next(m for m in ok if m != pick)
-    assert recommended(doctored(other, vib_rms=0.0).outcomes["step"]) == other
+    assert recommended(doctored(other, vib_rms=0.0).outcomes["flat"]) == other
     late = (1 + FINISH_SLACK) * fast * 1.01
-    assert recommended(doctored(other, vib_rms=0.0, finish_time=late).outcomes["step"]) == pick
-    assert recommended(doctored(pick, finish_time=None).outcomes["step"]) != pick
+    assert recommended(doctored(other, vib_rms=0.0, finish_time=late).outcomes["flat"]) == pick
+    assert recommended(doctored(pick, finish_time=None).outcomes["flat"]) != pick
 
 
 @pytest.mark.parametrize(
@@ -255,8 +268,8 @@ def test_study_sets_keys_have_no_effect_on_any_cell(key: str, value: object) -> 
 
 @pytest.mark.parametrize(
     ("key", "value"),
-    [("controller.alpha", 30.0), ("controller.beta", 99.0), ("scan.lines", 2),
-     ("plant.d", 0.5)],
+    [("controller.alpha", 30.0), ("controller.beta", 99.0), ("scan.line_length", 0.02),
+     ("surface.rms", 2e-5), ("plant.d", 0.5)],
 )  # fmt: skip
 def test_other_keys_reach_some_cell(key: str, value: float) -> None:
     from scanvib.studies.compare import STUDY_SETS, study_configs
@@ -265,7 +278,7 @@ def test_other_keys_reach_some_cell(key: str, value: float) -> None:
     section, name = key.split(".")
     base = short_base()
     assert _cells(base.with_values(section, **{name: value})) != _cells(base)
-    assert len(study_configs(base)) == len(SCENARIOS) * len(METHODS)
+    assert len(study_configs(base)) == 7 * len(METHODS)  # the seven shipped scenarios
 
 
 @pytest.mark.parametrize(
@@ -337,8 +350,8 @@ def test_batched_cells_equal_single_runs(bound: float | None) -> None:
     if bound is not None:
         base = base.with_values("simulation", divergence_bound=bound)
     by_name = {s.name: s for s in scenarios(base)}
-    cells = [build_cell(by_name["mems"], m) for m in ("paper", "pi_zvd", "pi_ei", "passive_slow")]
-    cells.append(build_cell(by_name["raster"], "pi_notch"))
+    cells = [build_cell(by_name["flat"], m) for m in ("paper", "pi_zvd", "pi_ei", "passive_slow")]
+    cells.append(build_cell(short_raster(base), "pi_notch"))
     batched = run_cells(cells, threads=2)
     for cell, got in zip(cells, batched, strict=True):
         want = run_cell(cell)

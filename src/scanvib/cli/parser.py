@@ -113,12 +113,20 @@ def build_parser() -> argparse.ArgumentParser:
     p = command(
         "compare",
         studies.cmd_compare,
-        "every method on every scenario: table, plots, advice (default: 30 s scans)",
+        "every method on the long-scan suite: table, plots, advice (default: 30 s scans, "
+        "MEMS sensors, 1 kHz, |u| <= 0.3)",
+        preset="mems",
     )
-    p.add_argument("--out", metavar="DIR", required=True, help="output folder")
+    p.add_argument("--out", metavar="DIR", help="output folder (required unless --list)")
+    p.add_argument("--list", action="store_true",
+                   help="print the scenarios (name, duration, description) and exit")  # fmt: skip
     p.add_argument(
         "--scenario", dest="scenarios", action="append", metavar="NAME",
         help="run only this scenario (repeatable; default: all)",
+    )  # fmt: skip
+    p.add_argument(
+        "--scenarios", dest="scenario_dir", metavar="DIR",
+        help="also the scenario files DIR/*.toml (format: scanvib.studies.suite)",
     )  # fmt: skip
     p.add_argument(
         "--method", dest="methods", action="append", metavar="NAME",

@@ -73,6 +73,9 @@ def cmd_robustness(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
+    from functools import partial
+
+    from scanvib.errors import ParameterError
     from scanvib.io.files import prepare_dir
     from scanvib.studies.compare import (
         COMPARE_DEFAULTS,
@@ -83,18 +86,26 @@ def cmd_compare(args: argparse.Namespace) -> int:
     )
     from scanvib.studies.compare_report import recommended, write_compare
 
+    folder = args.scenario_dir
     config = config_from_args(
         args,
         COMPARE_DEFAULTS,
         fixed=STUDY_SETS,
         fixed_why="the comparison sets it for each method and scenario",
-        runs=study_configs,
+        runs=partial(study_configs, folder=folder),
     )
-    select(config, args.scenarios, args.methods)  # validate before touching the file system
+    # Validate every scenario file, name and size before touching the file system.
+    chosen, _ = select(config, args.scenarios, args.methods, folder)
+    if args.list:
+        for s in chosen:
+            print(f"{s.name:<12} {s.config.simulation.duration:6.4g} s  {s.description}")
+        return 0
+    if args.out is None:
+        raise ParameterError("--out is required; allowed: an output folder (or --list)")
     outputs_for(args, config).folder("--out", args.out)
     prepare_dir(args.out)
     start = time.perf_counter()
-    cmp = run_compare(config, only=args.scenarios, methods=args.methods)
+    cmp = run_compare(config, only=args.scenarios, methods=args.methods, folder=folder)
     written = write_compare(cmp, args.out)
     for s in cmp.scenarios:
         pick = recommended(cmp.outcomes[s.name])

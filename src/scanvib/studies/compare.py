@@ -31,18 +31,16 @@ method           design and tuning rule
 Every method follows the same reference filter of Eq. (10) on its command.
 The open-loop inputs read no sensor, so their fault monitor is off.
 
-Scenarios (:func:`scenarios`), each on top of the base configuration:
-
-1. ``step``: the base as it is (Section 4: a step to V_d, paper plant);
-2. ``plate``: Section 5 in simulation: :data:`scanvib.studies.experiment.EXPERIMENT_DEFAULTS`
-   (V_d = 0.06 m/s, random plate, u_max = 0.3) except its run length, with the
-   ``mems`` sensors and fault detection;
-3. ``mode_-20`` / ``mode_+20``: the plant's mode 20 % below / above the model
-   (k_s/m_s × 0.8² / 1.2²); every design, shaper and notch stays on the model;
-4. ``mems``: the ``mems`` sensors (noise, offsets, scale errors, quantization)
-   on the Section 4 step;
-5. ``raster``: a raster scan job (``scan.pattern = "raster"``), run for the job
-   plus a tail of 5 m_t/c_t (≤ 20 s) in which a drive can come to rest.
+Scenarios (:func:`scenarios`): the long-scan suite of :mod:`scanvib.studies.suite`,
+named TOML files on top of the base rig (the ``mems`` preset at 1 kHz with the
+causal hold, |u| ≤ 0.3, 30 s runs scored from 1 s: :data:`COMPARE_DEFAULTS`), plus
+the user's files of ``--scenarios DIR``: ``flat``, ``rough``, ``seams``,
+``mode_-20`` / ``mode_+20`` (the plant's mode 20 % below / above the model; every
+design, shaper and notch stays on the model), ``coulomb`` (Karnopp friction in
+place of the dead zone) and ``raster`` (a 5-line job, run for the job plus a tail
+of 5 m_t/c_t (≤ 20 s), at least 30 s). The Section 4 step on 3 s windows is
+``scanvib paper``'s; the former ``step`` (ideal sensors) and ``mems`` scenarios
+are gone: ``flat`` is the step with the MEMS sensors.
 
 Time to finish the scan (:func:`finish_time`): on a step, the scan is a line of
 length D = V_d·T/2 (T the scenario's run length, so that the passive input,
@@ -59,10 +57,12 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
-from scanvib.config.params import PRESETS, Config
+from scanvib.config.params import Config
 from scanvib.discrete.baselines import mode, pi_design, shaped_command
 from scanvib.discrete.sampled import (
     CATD,
@@ -83,6 +83,14 @@ from scanvib.sim.batch import simulate_many
 from scanvib.sim.hybrid import run_design
 from scanvib.sim.metrics import METRIC_NAMES, SETTLING_BAND, compute_metrics, rms
 from scanvib.sim.simulate import SimulationResult
+from scanvib.studies.suite import (
+    RASTER_TAIL_MAX,
+    RASTER_TAIL_TAUS,
+    SUITE_BASE,
+    Scenario,
+    load_suite,
+    raster_tail,
+)
 
 __all__ = [
     "COMPARE_DEFAULTS",
@@ -111,35 +119,32 @@ __all__ = [
     "run_compare",
     "sampled_base",
     "scenarios",
-    "section5",
     "select",
     "slower",
     "study_configs",
     "velocity_matched_design",
     "vib_rms_end",
-    "with_mems_sensors",
 ]
 
 #: Sample rate of every method when the base configuration is continuous, Hz.
 DEFAULT_RATE = 1000.0
-#: The comparison's own defaults over the preset's: 30 s scans (a 3 s window hides
-#: the limit cycles that build up under the dead zone); the raster scenario runs its job.
-COMPARE_DEFAULTS: dict[str, dict[str, float]] = {"simulation": {"duration": 30.0}}
-#: The mode-frequency errors of scenario 3 (plant f_n / model f_n − 1).
+#: The comparison's own defaults over the preset's (``mems`` for ``scanvib compare``):
+#: the suite's base rig, 30 s scans from 1 s (a 3 s window hides the limit cycles that
+#: build up under the dead zone); the raster scenario runs its job.
+COMPARE_DEFAULTS: dict[str, dict[str, Any]] = SUITE_BASE
+#: The mode-frequency errors of the shipped ``mode_-20`` / ``mode_+20`` scenarios.
 MODE_ERRORS = (-0.2, 0.2)
 #: Vibration tolerance of the EI shaper.
 EI_VTOL = 0.05
 #: "Doing nothing": the slow passive run scans at V_d / SLOW_FACTOR.
 SLOW_FACTOR = 2.0
-#: Tail after a raster job, in drive time constants m_t/c_t, and its cap (s).
-RASTER_TAIL_TAUS, RASTER_TAIL_MAX = 5.0, 20.0
 
 #: The config fields the comparison sets itself in every cell (:func:`method_config`):
 #: the controller kind, the feed-forward and the passive input are each method's
 #: own, so a user's value of one of them would have no effect. α is the user's for
 #: the Eq. (17) methods (0 for the baselines), and every other setting is the
-#: base of the ``step`` scenario; the other scenarios change only what their
-#: description says.
+#: base rig's (the ``flat`` scenario); the other scenarios change only what their
+#: files set.
 STUDY_SETS: frozenset[str] = frozenset(
     {"controller.kind", "controller.feedforward", "controller.passive_input"}
 )
@@ -161,20 +166,6 @@ METHODS: dict[str, tuple[str, str]] = {
 SHAPED = {"pi_zvd": "zvd", "pi_ei": "ei"}
 #: Columns beside :data:`scanvib.sim.metrics.METRIC_NAMES` (see :class:`Outcome`).
 EXTRA_NAMES = ("finish_time", "vib_rms_end")
-
-
-@dataclass(frozen=True)
-class Scenario:
-    """A plant to run every method on, and the model they are designed on.
-
-    ``distance`` is the scan distance D of a step scenario (m; ``None`` for a raster job).
-    """
-
-    name: str
-    description: str
-    config: Config
-    nominal: Config
-    distance: float | None
 
 
 @dataclass(frozen=True)
@@ -218,53 +209,12 @@ def sampled_base(config: Config) -> Config:
     return config.with_values("controller", sample_rate=DEFAULT_RATE)
 
 
-def with_mems_sensors(config: Config) -> Config:
-    """The ``mems`` preset's sensors and fault detection, keeping the noise seed."""
-    mems = PRESETS["mems"]
-    sensors = dataclasses.replace(mems.sensors, seed=config.sensors.seed)
-    c = mems.controller
-    return dataclasses.replace(config, sensors=sensors).with_values(
-        "controller", spike_threshold=c.spike_threshold, stuck_samples=c.stuck_samples
-    )
+def scenarios(base: Config, folder: str | Path | None = None) -> list[Scenario]:
+    """The suite's scenarios on ``base`` sampled (:func:`sampled_base`), and ``folder``'s.
 
-
-def raster_tail(config: Config) -> float:
-    """Time after a raster job in which a drive can come to rest, s."""
-    ct = config.plant.ct_mt
-    return RASTER_TAIL_MAX if ct <= 0 else min(RASTER_TAIL_TAUS / ct, RASTER_TAIL_MAX)
-
-
-def section5(config: Config) -> Config:
-    """Section 5 on top of ``config``: the experiment's defaults but its run length."""
-    from scanvib.config.sources import apply
-    from scanvib.studies.experiment import EXPERIMENT_DEFAULTS
-
-    values = {s: dict(v) for s, v in EXPERIMENT_DEFAULTS.items() if s != "simulation"}
-    return with_mems_sensors(apply(config, values))
-
-
-def _step(name: str, description: str, config: Config, nominal: Config | None = None):
-    sim = config.simulation
-    distance = config.reference.speed * sim.duration / 2.0
-    return Scenario(name, description, config, nominal or config, distance)
-
-
-def scenarios(base: Config) -> list[Scenario]:
-    """The scenarios of the comparison on top of ``base`` (see the module docstring)."""
-    base = sampled_base(base)
-    out = [_step("step", "Section 4 step, paper plant", base)]
-    out.append(_step("plate", "Section 5: uneven plate, MEMS sensors, saturation", section5(base)))
-    for err in MODE_ERRORS:
-        plant = base.with_values("plant", ks_ms=base.plant.ks_ms * (1.0 + err) ** 2)
-        text = f"plant mode {100 * err:+.0f}% off the model; designs on the model"
-        out.append(_step(f"mode_{100 * err:+.0f}", text, plant, nominal=base))
-    out.append(_step("mems", "MEMS sensors (noise, offsets) on the step", with_mems_sensors(base)))
-    raster = base.with_values("scan", pattern="raster")
-    duration = job_duration(raster) + raster_tail(raster)
-    raster = raster.with_values("simulation", duration=duration)
-    text = f"raster job, {raster.scan.lines} lines of {1e3 * raster.scan.line_length:g} mm"
-    out.append(Scenario("raster", text, raster, raster, None))
-    return out
+    See :func:`scanvib.studies.suite.load_suite`.
+    """
+    return load_suite(sampled_base(base), folder)
 
 
 def slower(config: Config) -> Config:
@@ -392,9 +342,10 @@ def run_cells(cells: list[Cell], threads: int | None = None) -> list[Outcome]:
 
     Examples
     --------
+    >>> from scanvib.config.params import PRESETS
     >>> base = PRESETS["paper"].with_values("simulation", duration=0.5, window_start=0.2)
-    >>> step = scenarios(base)[0]
-    >>> [o.status for o in run_cells([build_cell(step, m) for m in ("paper", "pi_zvd")])]
+    >>> flat = scenarios(base)[0]
+    >>> [o.status for o in run_cells([build_cell(flat, m) for m in ("paper", "pi_zvd")])]
     ['ok', 'ok']
     """
     designs, shapers = [c.design for c in cells], [c.shaper for c in cells]
@@ -426,10 +377,16 @@ class Comparison:
 
 
 def select(
-    base: Config, only: list[str] | None = None, methods: list[str] | None = None
+    base: Config,
+    only: list[str] | None = None,
+    methods: list[str] | None = None,
+    folder: str | Path | None = None,
 ) -> tuple[list[Scenario], list[str]]:
-    """The scenarios named in ``only`` and the ``methods`` (default: all), validated."""
-    chosen = scenarios(base)
+    """The scenarios named in ``only`` and the ``methods`` (default: all), validated.
+
+    ``folder``: the user's scenario files, besides the shipped ones.
+    """
+    chosen = scenarios(base, folder)
     known = [s.name for s in chosen]
     for name in only or []:
         if name not in known:
@@ -443,13 +400,13 @@ def select(
     return chosen, names
 
 
-def study_configs(base: Config) -> list[Config]:
+def study_configs(base: Config, folder: str | Path | None = None) -> list[Config]:
     """Every configuration the comparison simulates on ``base`` (each scenario × method).
 
-    A setting takes effect if it does in any of them: ``scan.lines`` counts in
-    the ``raster`` scenario although the base is a step (for the settings check).
+    A setting takes effect if it does in any of them (for the settings check):
+    ``surface.rms`` counts in the ``rough`` scenario although the base is flat.
     """
-    return [method_config(s.config, m) for s in scenarios(base) for m in METHODS]
+    return [method_config(s.config, m) for s in scenarios(base, folder) for m in METHODS]
 
 
 def check_cost_of(chosen: list[Scenario], methods: list[str]) -> None:
@@ -486,18 +443,19 @@ def run_compare(
     only: list[str] | None = None,
     methods: list[str] | None = None,
     progress: ProgressOption = None,
+    folder: str | Path | None = None,
 ) -> Comparison:
     """Run every method (or ``methods``) on every scenario (or those named in ``only``).
 
     Each scenario's cells run in one batch (:func:`run_cells`).
     ``progress``: a bar of the cells on standard error (:func:`scanvib.io.progress.steps`;
     ``None`` draws it on a terminal only, a callable receives each scenario's name and
-    its number of methods instead).
+    its number of methods instead). ``folder``: the user's scenario files.
 
     Raises :class:`~scanvib.errors.ParameterError` for an unknown name or a
     scenario the base configuration cannot make.
     """
-    chosen, names = select(base, only, methods)
+    chosen, names = select(base, only, methods, folder)
     outcomes: dict[str, dict[str, Outcome]] = {}
     with steps(len(chosen) * len(names), "compare", progress) as job:
         for scenario in chosen:

@@ -9,9 +9,9 @@ changes when the numbers do:
 * the *recommended* method is the eligible one with the lowest ``vib_rms``;
 * a method's vibration *grows* if ``vib_rms_end`` > :data:`GROWTH` × ``vib_rms``;
 * the reasons quote the measured ratios (recommended against Eq. (17) and against
-  the runner-up, each method's vib_rms with MEMS sensors and under the mode
-  error relative to the nominal step, slow against passive) and, for the
-  shapers, their residual vibration V on a linear mode at the mode error.
+  the runner-up, each method's vib_rms in every other scenario relative to the
+  ``flat`` plate (:data:`REFERENCE`), slow against passive) and, for the shapers,
+  their residual vibration V on a linear mode at the mode error.
 """
 
 from __future__ import annotations
@@ -29,6 +29,23 @@ from scanvib.sim.metrics import METRIC_NAMES
 from scanvib.studies.compare import EI_VTOL, EXTRA_NAMES, METHODS, MODE_ERRORS, Comparison, Outcome
 from scanvib.version import __version__
 
+__all__ = [
+    "CSV_COLUMNS",
+    "FINISH_SLACK",
+    "GROWTH",
+    "PLOT_POINTS",
+    "REFERENCE",
+    "REPORT_NOTES",
+    "TABLE",
+    "eligible",
+    "recommendation",
+    "recommended",
+    "report",
+    "table_csv",
+    "table_markdown",
+    "write_compare",
+]
+
 #: Eligible: finished within this fraction of the fastest method's time.
 FINISH_SLACK = 0.10
 #: "Vibration grows": vib_rms_end above this multiple of vib_rms.
@@ -37,6 +54,8 @@ GROWTH = 2.0
 TABLE = ("vib_rms", "vib_peak", "settling_time", "speed_error_max", "u_max", "finish_time",
          "vib_rms_end")  # fmt: skip
 CSV_COLUMNS = ("scenario", "method", "status", *METRIC_NAMES, *EXTRA_NAMES)
+#: The scenario the others are compared with in the recommendation.
+REFERENCE = "flat"
 #: Rows kept per curve in the overlay figures.
 PLOT_POINTS = 4000
 
@@ -129,7 +148,7 @@ def _scenario_lines(name: str, description: str, outcomes: dict[str, Outcome]) -
 
 
 def _relative(cmp: Comparison, scenario: str, methods: list[str]) -> str:
-    ref, other = cmp.outcomes.get("step", {}), cmp.outcomes.get(scenario, {})
+    ref, other = cmp.outcomes.get(REFERENCE, {}), cmp.outcomes.get(scenario, {})
     cells = [
         f"`{m}` ×{_g(_ratio(other[m].metrics['vib_rms'], ref[m].metrics['vib_rms']))}"
         for m in methods if m in ref and m in other
@@ -152,30 +171,25 @@ def recommendation(cmp: Comparison) -> list[str]:
     lines.append("- Recommended most often: " + "; ".join(
         f"`{m}` in {len(picks[m])} of {len(cmp.scenarios)} ({', '.join(picks[m])})" for m in order
     ) + ".")  # fmt: skip
-    names = [m for m in METHODS if m in cmp.outcomes.get("step", {})]
-    if "mems" in cmp.outcomes and "step" in cmp.outcomes:
-        lines.append(
-            "- Sensors: vib_rms with the MEMS sensors relative to ideal ones (same step): "
-            + _relative(cmp, "mems", names)
-            + ". Eq. (17) feeds both accelerometers back; the PI loops read only the encoder "
-            "and the passive inputs no sensor."
-        )
-    nominal = cmp.scenarios[0].nominal
+    names = [m for m in METHODS if m in cmp.outcomes.get(REFERENCE, {})]
+    by_name = {s.name: s for s in cmp.scenarios}
+    nominal = by_name[REFERENCE].nominal if REFERENCE in by_name else cmp.scenarios[0].nominal
     f_n, zeta = mode(nominal)
-    for err in MODE_ERRORS:
-        name = f"mode_{100 * err:+.0f}"
-        if name not in cmp.outcomes or "step" not in cmp.outcomes:
+    for s in cmp.scenarios:
+        if s.name == REFERENCE or REFERENCE not in cmp.outcomes:
             continue
-        v = {
-            k: float(sensitivity(design_shaper(k, f_n, zeta, EI_VTOL), f_n, zeta, [1 + err])[0])
-            for k in ("zvd", "ei")
-        }
-        lines.append(
-            f"- Mode {100 * err:+.0f}%: vib_rms relative to the nominal plant: "
-            + _relative(cmp, name, names)
-            + f". On a linear mode the shapers would leave V = {v['zvd']:.3g} (ZVD) and "
-            f"{v['ei']:.3g} (EI) of the unshaped residual vibration there."
+        text = f"- {s.name}: vib_rms relative to the {REFERENCE} plate: " + _relative(
+            cmp, s.name, names
         )
+        err = next((e for e in MODE_ERRORS if s.name == f"mode_{100 * e:+.0f}"), None)
+        if err is not None:
+            v = {
+                k: float(sensitivity(design_shaper(k, f_n, zeta, EI_VTOL), f_n, zeta, [1 + err])[0])
+                for k in ("zvd", "ei")
+            }
+            text += (f". On a linear mode the shapers would leave V = {v['zvd']:.3g} (ZVD) and "
+                     f"{v['ei']:.3g} (EI) of the unshaped residual vibration there")  # fmt: skip
+        lines.append(text + ".")
     pairs = [o for o in cmp.outcomes.values() if "passive" in o and "passive_slow" in o]
     vib = [_ratio(o["passive_slow"].metrics["vib_rms"], o["passive"].metrics["vib_rms"])
            for o in pairs]  # fmt: skip
@@ -267,9 +281,11 @@ is twice as long). **finish_time**: on a step, the first time the drive position
 the scan distance D = V_d·T/2; on the raster job, the first time after which |ẋ_t| stays
 within 2% of the nominal V_d to the end of the run (the drive has come to rest). —: not
 within the run. **vib_rms_end**: RMS of x̃̈_s over the last quarter of the scan window.
-settling_time is undefined for the raster job (the command ends at 0). The recommendation
-below is generated from these numbers by the rules in `scanvib.studies.compare_report`: among the
-methods that finished within {slack:g}% of the fastest, the lowest vib_rms wins."""
+settling_time is undefined for the raster job (the command ends at 0). The scenarios are
+the long-scan suite's (`scanvib compare --list`; files in `scanvib.studies.scenarios`).
+The recommendation below is generated from these numbers by the rules in
+`scanvib.studies.compare_report`: among the methods that finished within {slack:g}% of the
+fastest, the lowest vib_rms wins."""
 
 
 def report(cmp: Comparison, figures: list[tuple[str, str]]) -> str:
