@@ -102,7 +102,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = command(
         "robustness",
         studies.cmd_robustness,
-        "Monte Carlo over plant mismatch (default preset: mems, 30 s scans)",
+        "Monte Carlo over plant mismatch on the suite's rough scenario (mems, 30 s scans)",
         preset="mems",
     )
     p.add_argument("--out", metavar="DIR", required=True, help="output folder")

@@ -65,7 +65,7 @@ from scanvib.sim.budget import check_cost, check_run, memory_limit, run_cost
 from scanvib.sim.hybrid import simulate_sampled
 from scanvib.sim.metrics import METRIC_NAMES, compute_metrics, metric_window
 from scanvib.sim.simulate import SimulationResult, simulate
-from scanvib.studies.experiment import EXPERIMENT_DEFAULTS
+from scanvib.studies.suite import SUITE_BASE, read_scenario, shipped_folder
 
 __all__ = [
     "BYTES_PER_RUN",
@@ -75,6 +75,7 @@ __all__ = [
     "LEVEL_LIMIT",
     "RATIOS",
     "ROBUSTNESS_DEFAULTS",
+    "SCENARIO",
     "STUDY_SETS",
     "Robustness",
     "WindowCounts",
@@ -92,13 +93,23 @@ __all__ = [
 
 #: The plant ratios that are perturbed.
 RATIOS = ("bt_mt", "ct_mt", "ks_ms", "cs_ms", "d")
-#: Defaults: the experiment's (preset ``mems``, V_d = 0.06 m/s, random plate,
-#: u_max = 0.3) with 30 s scans, scan window from 1 s (a 3 s window hides the
-#: limit cycles that build up under the dead zone).
-ROBUSTNESS_DEFAULTS: dict[str, dict[str, Any]] = {
-    **EXPERIMENT_DEFAULTS,
-    "simulation": {"duration": 30.0, "window_start": 1.0},
-}
+#: The scenario of the long-scan suite the study runs by default.
+SCENARIO = "rough"
+
+
+def _scenario_defaults(name: str) -> dict[str, dict[str, Any]]:
+    """The suite's base rig with scenario ``name``'s own settings over it, section by section."""
+    spec = read_scenario(shipped_folder() / f"{name}.toml", shipped=True)
+    merged = {section: dict(values) for section, values in SUITE_BASE.items()}
+    for section, values in spec.overrides.items():
+        merged.setdefault(section, {}).update(values)
+    return merged
+
+
+#: Defaults: the long-scan suite's ``rough`` scenario (:mod:`scanvib.studies.suite`): the
+#: ``mems`` preset at 1 kHz, a random plate, |u| ≤ 0.3, 30 s scans scored from 1 s (a 3 s
+#: window hides the limit cycles that build up under the dead zone).
+ROBUSTNESS_DEFAULTS: dict[str, dict[str, Any]] = _scenario_defaults(SCENARIO)
 #: The config fields the study sets itself in every Monte Carlo run: the sensor
 #: seed, drawn for each run from ``--seed`` (``sensors.seed`` would set only the
 #: nominal run). The plant ratios are the user's: each run scales them.
