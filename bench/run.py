@@ -48,6 +48,7 @@ from sampled import (
     bench_scaling,
     bench_startup_sweep,
     bench_sweep,
+    best,
     compile_c,
     timed,
 )
@@ -67,16 +68,6 @@ SCANVIB = [sys.executable, "-m", "scanvib"]
 #: The parameter vector of bench/loop_rk4.c (its enum P_BT ... P_VD): fields of the record.
 C_PARAMS = ("bt_mt", "ct_mt", "ks_ms", "cs_ms", "d", "linear", "alpha", "beta", "T",
             "feedforward", "passive", "passive_input", "omega", "xi", "speed")  # fmt: skip
-
-
-def best(fn: Callable[[], Any], repeats: int) -> float:
-    """Best wall time of ``repeats`` calls, in s."""
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
 
 
 def machine() -> dict[str, Any]:

@@ -214,18 +214,20 @@ def simulate_many(
     why = np.zeros(n, dtype=np.int64)
     failure = [""] * n
     trajectories: list[np.ndarray | None] | None = [None] * n if keep_trajectories else None
-    sampled = [i for i in range(n) if is_sampled(configs[i], own[i])]
-    fast = [i for i in range(n) if i not in set(sampled) and uses_rk4_kernel(configs[i])]
+    kind = [is_sampled(c, d) for c, d in zip(configs, own, strict=True)]
+    sampled = [i for i in range(n) if kind[i]]
+    fast = [i for i in range(n) if not kind[i] and uses_rk4_kernel(configs[i])]
     old_threads = numba.get_num_threads()
     try:
         if threads is not None:
             numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
-        _continuous(configs, fast, parallel, metrics, diverged, why, failure, trajectories)
+        screened = _continuous(configs, fast, parallel, metrics, diverged, why, failure,
+                               trajectories)  # fmt: skip
         _sampled(configs, sampled, own, shaped, parallel, metrics, diverged, why, failure,
                  trajectories)  # fmt: skip
     finally:
         numba.set_num_threads(old_threads)
-    done = set(fast) | set(sampled)
+    done = set(screened) | set(sampled)
     for i, config in enumerate(configs):
         if i not in done:  # another path (the reference solver), or not screened
             _single_run(config, i, metrics, diverged, trajectories, why, failure)
@@ -252,11 +254,11 @@ def _continuous(
     configs: list[Config], fast: list[int], parallel: bool, metrics: np.ndarray,
     diverged: np.ndarray, why: np.ndarray, failure: list[str],
     trajectories: list[np.ndarray | None] | None,
-) -> None:  # fmt: skip
-    """The continuous runs ``fast`` through the RK4 batch kernel; runs it cannot screen are
-    left marked with reason -1 (not done)."""
+) -> list[int]:  # fmt: skip
+    """The continuous runs ``fast`` through the RK4 batch kernel; returns those it did (a run
+    its screen cannot decide is left to the caller, which runs it through ``simulate``)."""
     if not fast:
-        return
+        return []
     runs_in = run_arrays([configs[i] for i in fast])
     sizes = [n_saved(int(r["n_steps"]), int(r["save_every"])) for r in runs_in.runs]
     offsets = np.zeros(len(fast) + 1, dtype=np.int64)
@@ -279,11 +281,12 @@ def _continuous(
             numba.set_parallel_chunksize(old_chunk)
     else:
         batch_serial(runs_in, out)
+    done = []
     for k, i in enumerate(fast):
         reason = int(out.reason[k])
-        if reason < 0:  # not screened: the caller runs it through simulate
-            fast[k] = -1
+        if reason < 0:  # not screened
             continue
+        done.append(i)
         metrics[i] = out.metrics[k]
         why[i] = reason
         failure[i] = KERNEL_TEXT.get(reason, "")
@@ -291,7 +294,7 @@ def _continuous(
             diverged[i] = out.fail[k] * configs[i].simulation.dt
         if trajectories is not None:
             trajectories[i] = out.traj[offsets[k] : offsets[k] + out.rows[k]]
-    fast[:] = [i for i in fast if i >= 0]
+    return done
 
 
 def _sampled(

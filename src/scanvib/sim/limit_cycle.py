@@ -151,7 +151,7 @@ class CycleStats(NamedTuple):
     amp_ratio: float
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")  # per tail row: inlined, so no call per row
 def cycle_gate(start: float, tail_start: float, speed: float) -> CycleGate:
     """The gate of a window starting at ``start`` with its tail from ``tail_start`` (s).
 

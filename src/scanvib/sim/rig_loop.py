@@ -68,7 +68,6 @@ from scanvib.rig.surface import SurfaceTable, lookup
 from scanvib.sim.borrowing import borrow
 from scanvib.sim.metrics import (
     N_ACC,
-    N_METRICS,
     Hull,
     MetricWindow,
     metrics_add,
@@ -193,18 +192,15 @@ class HybridOutputs(NamedTuple):
     window: MetricWindow
 
     @classmethod
-    def allocate(
-        cls, run: HybridRun, window: MetricWindow, *, rows: bool = True, metrics: bool = False
-    ) -> HybridOutputs:
-        """Buffers for ``run``: every kept sub-step row and every sample, and/or the metrics."""
-        kept = n_saved(run.n * run.n_sub, run.save_every) if rows else 0
+    def allocate(cls, run: HybridRun, window: MetricWindow) -> HybridOutputs:
+        """Buffers for a single run: every kept sub-step row and every sample, no metrics
+        (:func:`scanvib.sim.metrics.compute_metrics` takes them from the rows; a batch
+        builds its own outputs, :func:`scanvib.sim.rig_tables.outputs_at`)."""
+        kept = n_saved(run.n * run.n_sub, run.save_every)
         return cls(
-            np.empty((kept, N_OUT)),
-            np.zeros(kept, dtype=np.int8),
-            np.zeros((run.n if rows else 0, 6)),
-            np.empty(N_METRICS if metrics else 0),
-            window,
-        )
+            np.empty((kept, N_OUT)), np.zeros(kept, dtype=np.int8), np.zeros((run.n, 6)),
+            np.empty(0), window,
+        )  # fmt: skip
 
 
 @njit(cache=True, inline="always")  # hot: five calls per sub-step
