@@ -5,7 +5,7 @@ PY      = $(VENV)/bin/python
 STAMP   = $(VENV)/.scanvib-installed
 LINT_PATHS = src tests $(wildcard bench) examples docs
 
-.PHONY: run test lint format bench docs clean
+.PHONY: run test lint format bench targets docs clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -37,6 +37,9 @@ format: $(STAMP)
 bench: $(STAMP)
 	$(PY) bench/run.py --quick
 	$(PY) bench/export_c.py
+
+targets: $(STAMP)
+	$(PY) bench/targets.py
 
 docs: $(STAMP)
 	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --site-dir site

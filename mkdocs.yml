@@ -102,5 +102,6 @@ nav:
       - tuning: reference/tuning.md
       - identify: reference/identify.md
       - export: reference/export.md
+      - suite: reference/suite.md
       - studies: reference/studies.md
   - Examples: examples.md

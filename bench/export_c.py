@@ -12,7 +12,9 @@ replay loop included). The same samples then go through
 * ``Controller.run`` (all the samples in one compiled call), and
 * the compiled ``controller_step`` called in a loop inside numba,
 
-and the ratios to the float64 C step are printed. Each figure is the best of
+and the ratios to the float64 C step are printed; the rig controller that
+``scanvib design`` makes for the same rig is exported and timed in C too (same
+state size, so the same multiply-adds). Each figure is the best of
 ``--repeats`` runs.
 
 Usage: ``python bench/export_c.py [--passes N] [--repeats R] [--json FILE]``.
@@ -46,6 +48,8 @@ from scanvib.discrete.controller import (
 )
 from scanvib.discrete.sampled import N_MEAS, DesignRecord, design_discrete
 from scanvib.export.c import export_c
+from scanvib.suite import suite_base
+from scanvib.tuning.design import design_config
 from scanvib.version import __version__
 
 
@@ -103,6 +107,11 @@ def run(passes: int, repeats: int) -> dict[str, Any]:
         for precision, folder in folders.items():
             _, vectors = export_c(config, folder, sample_rate=1000.0, precision=precision)
         c_ns = {p: c_step_ns(f, passes, repeats) for p, f in folders.items()}
+        # The rig controller (scanvib design) on the same rig, float64, in the same run.
+        rig_folder = Path(tmp) / "rig"
+        rig = design_config(suite_base(config))
+        export_c(rig, rig_folder, sample_rate=1000.0, precision="float64")
+        c_ns["rig_float64"] = c_step_ns(rig_folder, passes, repeats)
     samples, d = vectors.data[:, :6], design_discrete(vectors.config)
     n = samples.shape[0]
     rows = samples.tolist()  # Python floats, as a rig's driver passes them
@@ -145,6 +154,8 @@ def run(passes: int, repeats: int) -> dict[str, Any]:
         "passes": passes,
         "c_float64_ns": c_ns["float64"],
         "c_float32_ns": c_ns["float32"],
+        "c_rig_float64_ns": c_ns["rig_float64"],
+        "ratio_rig_over_paper_c": c_ns["rig_float64"] / c_ns["float64"],
         "python_controller_step_ns": py_ns,
         "python_dispatcher_step_ns": dispatch_ns,
         "python_controller_run_ns": run_ns,
@@ -168,6 +179,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{r['machine']['gcc']}; numba {r['machine']['numba']}\n")
     print(f"C step, float64, gcc -O2           {r['c_float64_ns']:9.1f} ns")
     print(f"C step, float32, gcc -O2           {r['c_float32_ns']:9.1f} ns")
+    print(f"C step, rig controller, float64    {r['c_rig_float64_ns']:9.1f} ns"
+          f"  ({r['ratio_rig_over_paper_c']:.2f}x the paper controller's)")  # fmt: skip
     print(f"numba controller_step in a loop    {r['numba_controller_step_ns']:9.1f} ns"
           f"   ({r['ratio_numba_over_c']:.2f} x C)")  # fmt: skip
     print(f"Python Controller.step             {r['python_controller_step_ns'] / 1e3:9.3f} µs"

@@ -53,6 +53,7 @@ GROUPS = {
     "sim": "Simulation",
     "discrete": "The sampled controller",
     "analysis": "Analysis",
+    "suite": "The long-scan suite",
     "tuning": "Design search",
     "identify": "Rig identification",
     "export": "C export",

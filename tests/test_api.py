@@ -34,6 +34,7 @@ from scanvib import (
     tune,
 )
 from scanvib.cli import main
+from scanvib.suite import suite_base
 
 #: A short run keeps the simulations quick: 0.6 s, 1 ms step, scan window from 0.3 s.
 SHORT = {"simulation.duration": 0.6, "simulation.dt": 1e-3, "simulation.window_start": 0.3}
@@ -56,6 +57,9 @@ def test_every_public_name_resolves_to_the_object_of_its_room() -> None:
         "design_discrete": "scanvib.discrete.sampled",
         "analyze": "scanvib.analysis.report",
         "tune": "scanvib.tuning.tune",
+        "design_config": "scanvib.tuning.design",
+        "suite_base": "scanvib.suite",
+        "load_suite": "scanvib.suite",
         "identify": "scanvib.identify.pipeline",
         "read_log": "scanvib.identify.logs",
         "export_c": "scanvib.export.c",
@@ -220,28 +224,52 @@ def test_analysis_plots_itself() -> None:
 # ---------------------------------------------------------------- design search
 
 
+def short_suite() -> Config:
+    """The suite's base rig (mems, 1 kHz, |u| <= 0.3) on 1.5 s scans scored from 0.5 s."""
+    return suite_base().with_values("simulation", duration=1.5, window_start=0.5)
+
+
 def test_tune_with_python_values_writes_nothing_and_meets_its_limit(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     monkeypatch.chdir(tmp_path)
-    base = short(PRESETS["paper"])
+    base = short_suite()
     soft = {"plant.ks_ms": 0.8 * base.plant.ks_ms}
+    u_limit = base.actuator.u_max  # 0.3: the rig's saturation, the limit must hold as run
     result = tune(
-        base, u_max=2.0, perturb=[soft], ranges={"controller.beta": (20.0, 300.0)},
-        coarse=2, maxiter=0,
+        base, scenarios=["flat"], seeds=1, u_max=u_limit, perturb=[soft],
+        ranges={"controller.beta": (20.0, 300.0)}, starts=2, maxiter=0, confirm=0,
     )  # fmt: skip
     assert list(tmp_path.iterdir()) == []  # the library writes no file
-    assert result.best.feasible
-    alpha, beta, T = result.best.design
+    best = result.best
+    assert best.feasible and result.evaluations == len(result.candidates) == 3  # start + 2
+    assert best.objective == min(e.objective for e in result.candidates)
+    assert result.start.objective >= best.objective
+    alpha, beta, T = best.values
     assert 20.0 <= beta <= 300.0
-    assert result.config == base.with_values("controller", alpha=alpha, beta=beta, T=T)
-    # Re-simulated on both plants, the design keeps the limit, and its vib_rms is the worse one.
-    runs = [result.config, result.config.with_values("plant", ks_ms=soft["plant.ks_ms"])]
-    metrics = [compute_metrics(simulate(c)) for c in runs]
-    assert all(m["u_max"] <= 2.0 for m in metrics)  # type: ignore[operator]
-    assert result.best.vib_rms == max(m["vib_rms"] for m in metrics)  # type: ignore[type-var]
-    # 2³ grid designs plus the paper's (not on this grid).
-    assert result.coarse_evaluations == result.evaluations == 9
+    assert result.config == base.with_values("controller", kind="paper", alpha=alpha, beta=beta,
+                                             T=T)  # fmt: skip
+    # Re-simulated alone on the scenario (flat: the base rig; seed 0 = sensors 1000, plate
+    # 2000), on both plants, with the passive input of the same runs as the reference.
+    run = result.config.with_values("sensors", seed=1000).with_values("surface", seed=2000)
+    plants = [run, run.with_values("plant", ks_ms=soft["plant.ks_ms"])]
+    m = [compute_metrics(simulate(c)) for c in plants]
+    passive = [
+        compute_metrics(simulate(c.with_values("controller", kind="passive", passive_input=None)))
+        for c in plants
+    ]
+    db = [20.0 * math.log10(a["vib_rms"] / p["vib_rms"]) for a, p in zip(m, passive, strict=True)]
+    flat = best.metrics["flat"]
+    assert all(x["u_max"] <= u_limit for x in m)  # the design keeps its limit
+    assert flat["u_max"] == max(x["u_max"] for x in m)
+    assert flat["vib_rms"] == pytest.approx(max(x["vib_rms"] for x in m), rel=1e-9)
+    assert best.per_scenario["flat"] == pytest.approx(max(db), rel=1e-9, abs=1e-9)
+    # The objective, by the formula of scanvib.tuning.suite_objective on these metrics.
+    speed = max(x["speed_error_rms"] for x in m) / (0.02 * base.reference.speed)
+    cycles = float(np.mean([float(x["limit_cycle"]) > 0.5 for x in m]))
+    penalty = 10.0 * max(0.0, max(db) - 1.0) + 10.0 * cycles + 10.0 * max(0.0, speed - 1.0)
+    assert best.penalty == pytest.approx(penalty, rel=1e-9, abs=1e-9)
+    assert best.objective == pytest.approx(max(db) + penalty, rel=1e-9, abs=1e-9)
     (tmp_path / "design.toml").write_text(result.to_toml())
     assert load_config(tmp_path / "design.toml") == result.config
 
@@ -253,28 +281,31 @@ def test_tune_with_python_values_writes_nothing_and_meets_its_limit(
         ({"speed_error": 0.0}, "speed_error = 0.0 is out of range"),
         ({"pole_rate": math.inf}, "pole_rate = inf is out of range"),
         ({"u_max": "1"}, "u_max = '1' is invalid"),
-        ({"coarse": 1}, "coarse = 1 is out of range"),
+        ({"starts": -1}, "starts = -1 is out of range"),
+        ({"starts": 100000}, "starts = 100000 is out of range; allowed: 0 to 1000"),
         ({"maxiter": 3}, "maxiter = 3 is out of range"),
+        ({"family": "pid"}, "family = 'pid' is invalid; allowed: paper, rig"),
+        ({"scenarios": ["nope"]}, "scenario 'nope' is unknown"),
         ({"ranges": {"alpha": (0.0, 1.0)}}, "ranges key 'alpha' is invalid"),
         ({"ranges": {"controller.T": "0.1:1"}}, "ranges['controller.T'] = '0.1:1' is invalid"),
-        ({"ranges": {"controller.T": (0.5, 0.1)}}, "search range of T = 0.5:0.1 is invalid"),
+        ({"ranges": {"controller.T": (0.5, 0.1)}}, "ranges['controller.T'] = 0.5:0.1 is invalid"),
         ({"perturb": ["plant.d=1"]}, "perturb[0] = 'plant.d=1' is invalid"),
         ({"perturb": [{"controller.beta": 5.0}]}, "perturb[0] key controller.beta is not a plant"),
         ({"perturb": [{"plant.ks_ms": -3.0}]}, "plant.ks_ms = -3.0 is out of range"),
-        ({"coarse": 100000}, "coarse = 100000 (1000000000000000 designs on 1 plant(s))"),
+        ({"maxiter": 1000000000}, "maxiter 1000000000, starts 8, seeds 4) is too large"),
     ],
 )
 def test_tune_refuses_bad_inputs_naming_the_argument_before_any_run(
     monkeypatch: pytest.MonkeyPatch, kwargs: dict[str, object], message: str
 ) -> None:
-    import scanvib.tuning.tune as tune_module
+    import scanvib.tuning.suite_objective as objective
 
     def refuse(*args, **kw):  # type: ignore[no-untyped-def]
         raise AssertionError("a design was simulated before the inputs were checked")
 
-    monkeypatch.setattr(tune_module, "simulate_many", refuse)
+    monkeypatch.setattr(objective, "simulate_many", refuse)
     with pytest.raises(ScanvibError) as info:
-        tune(short(PRESETS["paper"]), **kwargs)  # type: ignore[arg-type]
+        tune(short_suite(), **kwargs)  # type: ignore[arg-type]
     text = str(info.value)
     assert text.startswith(message) or message in text, text
     assert "--" not in text and "\n" not in text, text

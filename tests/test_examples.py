@@ -151,6 +151,7 @@ def test_check_stability(workdir: Path) -> None:
 
 def test_sweep_and_tune(workdir: Path) -> None:
     from scanvib import PRESETS, compute_metrics, simulate
+    from scanvib.suite import suite_base
 
     out = run_example("sweep_and_tune.py", cwd=workdir)
     grid = {}
@@ -168,14 +169,53 @@ def test_sweep_and_tune(workdir: Path) -> None:
         assert error == pytest.approx(m["speed_error_final"], rel=1e-8)
     # The paper's design (α = 60, β = 160) has the closed-form steady-state speed error.
     assert grid[60.0, 160.0][2] == pytest.approx(steady_speed_error(160.0), rel=0.02)
-    # The tuned design honours the limit and the β range, and beats the paper's design
-    # (the search starts from it, and it meets the limit).
-    v = values(out)
-    tuned = dict(re.findall(r"(alpha|beta|T) = ([\d.e+-]+)", out.split("tuned:")[1]))
-    assert 5.0 <= float(tuned["beta"]) <= 200.0
-    assert 0.0 <= float(tuned["alpha"]) <= 200.0 and 0.01 <= float(tuned["T"]) <= 1.0
-    assert float(re.search(r"tuned: vib_rms = \S+ m/s², u_max = (\S+)", out).group(1)) <= 1.0
-    assert float(v["tuned: vib_rms"]) <= float(v["paper: vib_rms"])
+    # The search: the start is the suite rig's (mems) α, β, T, Table 2's values; the tuned
+    # design is inside the box and no worse than the start on the same 9 seeds.
+    found = {
+        m.group(1): m.groups()[1:]
+        for m in re.finditer(
+            r"^(tuned|start): alpha = (\S+), beta = (\S+), T = (\S+)$", out, re.MULTILINE
+        )
+    }
+    judged = {
+        m.group(1): m.groups()[1:]
+        for m in re.finditer(
+            r"^(tuned|start): objective = (\S+) dB, flat = (\S+) dB vs passive, "
+            r"u_max = (\S+), speed_error_rms = (\S+) m/s$", out, re.MULTILINE,
+        )
+    }  # fmt: skip
+    assert set(found) == set(judged) == {"tuned", "start"}, out
+    assert [float(x) for x in found["start"]] == [ALPHA, BETA, T]
+    alpha, beta, tau = (float(x) for x in found["tuned"])
+    assert 20.0 <= beta <= 300.0 and 0.0 <= alpha <= 200.0 and 0.01 <= tau <= 1.0
+    assert float(judged["tuned"][0]) <= float(judged["start"][0])
+    assert "judged on 9 seeds" in out
+    # Each printed judgement, re-derived from single runs of the flat scenario (the suite
+    # rig as it is, shortened as the example says) on seeds k = 0..8 (sensors 1000 + k,
+    # plate 2000 + k), against the passive input of the same runs: the median dB, the
+    # worst u_max and speed error, and J = median dB + the penalties of
+    # scanvib.tuning.suite_objective (10 dB per dB over passive + 1 dB, per limit cycle,
+    # per 100 % of median speed error over 2 % of V_d). The rig is suite_base() here: an
+    # example rig that drifted from the suite's would not reproduce these numbers.
+    rig = suite_base().with_values("simulation", duration=1.5, window_start=0.5)
+    runs = [rig.with_values("sensors", seed=1000 + k).with_values("surface", seed=2000 + k)
+            for k in range(9)]  # fmt: skip
+    passive_runs = [c.with_values("controller", kind="passive", passive_input=None) for c in runs]
+    passive = [compute_metrics(simulate(c))["vib_rms"] for c in passive_runs]
+    for name in ("tuned", "start"):
+        a, b, t = (float(x) for x in found[name])
+        m = [compute_metrics(simulate(c.with_values("controller", alpha=a, beta=b, T=t)))
+             for c in runs]  # fmt: skip
+        db = [20 * math.log10(x["vib_rms"] / p) for x, p in zip(m, passive, strict=True)]
+        speed = [x["speed_error_rms"] for x in m]
+        cycles = float(np.mean([float(x["limit_cycle"]) > 0.5 for x in m]))
+        over_speed = float(np.median(speed)) / (0.02 * rig.reference.speed) - 1.0
+        j = float(np.median(db)) + 10 * (max(0.0, max(db) - 1.0) + cycles + max(0.0, over_speed))
+        objective, flat, u_max, worst_speed = (float(x) for x in judged[name])
+        assert flat == pytest.approx(float(np.median(db)), rel=1e-9, abs=1e-9), name
+        assert objective == pytest.approx(j, rel=1e-9, abs=1e-9), name
+        assert u_max == pytest.approx(max(x["u_max"] for x in m), rel=1e-5) and u_max <= 0.3
+        assert worst_speed == pytest.approx(max(speed), rel=1e-11), name
     assert not any(workdir.iterdir())
 
 

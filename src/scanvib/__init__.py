@@ -17,7 +17,9 @@ simulation             :func:`simulate`, :func:`simulate_many`,
                        :func:`compute_metrics`, :class:`SimulationResult`
 sampled controller     :func:`design_discrete`, :class:`Controller`
 analysis               :func:`analyze` → :class:`Analysis`
-design search          :func:`tune` → :class:`TuneResult`
+design search          :func:`tune` → :class:`TuneResult`, :func:`design_config`
+                       (``scanvib design``'s rig controller for a rig)
+long-scan suite        :func:`suite_base`, :func:`load_suite`
 rig                    :func:`read_log`, :func:`identify`
 C export               :func:`export_c`
 errors                 :class:`ScanvibError` and its subclasses
@@ -73,6 +75,9 @@ _SOURCES = {
     "Analysis": "scanvib.analysis.report",
     "tune": "scanvib.tuning.tune",
     "TuneResult": "scanvib.tuning.tune",
+    "design_config": "scanvib.tuning.design",
+    "suite_base": "scanvib.suite",
+    "load_suite": "scanvib.suite",
     "identify": "scanvib.identify.pipeline",
     "read_log": "scanvib.identify.logs",
     "export_c": "scanvib.export.c",
@@ -102,13 +107,16 @@ __all__ = [
     "__version__",
     "analyze",
     "compute_metrics",
+    "design_config",
     "design_discrete",
     "export_c",
     "identify",
     "load_config",
+    "load_suite",
     "read_log",
     "simulate",
     "simulate_many",
+    "suite_base",
     "tune",
 ]
 
@@ -149,4 +157,6 @@ if TYPE_CHECKING:  # the names as static tools see them
     from scanvib.sim.metrics import compute_metrics
     from scanvib.sim.results import SimulationResult
     from scanvib.sim.simulate import simulate
+    from scanvib.suite import load_suite, suite_base
+    from scanvib.tuning.design import design_config
     from scanvib.tuning.tune import TuneResult, tune

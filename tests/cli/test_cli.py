@@ -21,9 +21,10 @@ HEADER = "t,drive_pos,drive_vel,drive_acc,rel_pos,rel_vel,rel_acc,u,ref_vel,ref_
 def test_each_command_help_states_its_real_default_preset(
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    # The commands of Section 5, the Monte Carlo and the C export describe the MEMS rig.
-    mems = {"experiment", "robustness", "export-c"}
-    for name in ("config", "simulate", "analyze", "tune", "replay", *sorted(mems)):
+    # The commands of Section 5, the Monte Carlo, the C export and the suite's design
+    # commands (tune, design: the suite's base rig, like compare) describe the MEMS rig.
+    mems = {"experiment", "robustness", "export-c", "tune", "design"}
+    for name in ("config", "simulate", "analyze", "replay", *sorted(mems)):
         code, out, _ = run(capsys, name, "--help")
         expected = "mems" if name in mems else "paper"
         assert code == 0 and f"named preset (default: {expected})" in " ".join(out.split()), name

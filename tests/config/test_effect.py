@@ -56,6 +56,7 @@ CANDIDATES = {
     "file": _base(controller=SAMPLED, surface={"profile": "file", "file": PLATE}),
     "raster": _base(controller=SAMPLED, scan={"pattern": "raster", "line_length": 0.005}),
     "stuck": _base(controller=SAMPLED, faults={"kind": "stuck", "start": 0.1}),
+    "rig": _base(controller={**SAMPLED, "kind": "rig"}),
     "spike": _base(controller=SAMPLED, faults={"kind": "spike", "start": 0.1}),
 }
 

@@ -39,7 +39,7 @@ def test_toml_shows_inert_keys_as_comments(paper: Config) -> None:
     assert "reference_rtol" not in data["simulation"]  # only the reference solver uses it
     for section, entries in paper.to_dict().items():
         for key in entries:
-            assert key in data[section] or f"# {key} = " in text, (section, key)
+            assert key in data.get(section, {}) or f"# {key} = " in text, (section, key)
 
 
 def test_precedence_file_then_flags_then_set(tmp_path: Path) -> None:

@@ -151,6 +151,7 @@ def test_vectors_hold_saturation_and_a_flagged_fault(exports: dict[str, Path]) -
     "argv",
     [
         ["--preset", "paper", "--sample-rate", "1000"],  # no spike check: a NaN fault
+        ["--controller", "rig"],  # the rig controller (scanvib design's kind), same C code
         ["--set", "faults.kind=stuck", "--set", "faults.signal=drive_acc", "--float32"],
         # clipped readings at ±0.8 m/s² repeat without being stuck (the CLIP table of the C)
         ["--set", "sensors.drive_acc_range=0.8", "--set", "sensors.head_acc_range=0.8"],

@@ -261,7 +261,8 @@ def test_params_toml_always_loads_back(
     out = tmp_path / "p.toml"
     out.write_text(params_toml(result))
     data = load_toml(out)
-    assert sorted(data) == sorted(config.to_dict())  # every section once, nothing else
+    # every section that takes effect once, nothing else ([design] is a comment block here)
+    assert sorted(data) == sorted(effective_dict(config))
     assert out.read_text().count("\n[controller]\n") == 1
     # scanvib loads it as the identified configuration, whatever the preset underneath
     for name in ("paper", "mems"):

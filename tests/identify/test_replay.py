@@ -15,6 +15,7 @@ from scanvib.identify.logs import log_from_samples, write_log
 from scanvib.identify.replay import REPLAY_COLUMNS, replay
 from scanvib.model.loop import COLUMNS
 from scanvib.sim.simulate import simulate
+from scanvib.tuning.design import design_config
 
 #: The mems rig without the standstill calibration, so the simulator's controller uses zero
 #: offsets, as the replay of a log without a standstill does.
@@ -203,3 +204,24 @@ def test_bad_offsets_are_one_line(offsets: tuple, text: str, calibrated_run: tup
     with pytest.raises(ParameterError) as info:
         replay(config, log, offsets=offsets)
     assert str(info.value).startswith(text) and "\n" not in str(info.value)
+
+
+def test_replay_reproduces_the_rig_controller_of_scanvib_design() -> None:
+    # The designed controller (controller.kind = 'rig') replays through the same design path.
+    config = design_config(RIG).with_values("simulation", duration=1.5)
+    result = simulate(config)
+    table, _ = replay(config, log_from_samples(result.samples))
+    col = {name: i for i, name in enumerate(REPLAY_COLUMNS)}
+    np.testing.assert_array_equal(table[:, col["u"]], result.samples[:, 5])
+    # Its recorded errors are the plain tracking errors (no virtual-damping term).
+    rows = np.arange(table.shape[0]) * substeps(1e-3, config.simulation.dt)
+    data = result.data[rows]
+    np.testing.assert_allclose(
+        table[:, col["err_vel"]],
+        data[:, COLUMNS.index("err_vel")],
+        rtol=0,
+        atol=1e-12,
+    )
+    encoder = result.samples[:, 1]
+    np.testing.assert_allclose(table[:, col["err_vel"]], encoder - table[:, col["ref_vel"]],
+                               rtol=0, atol=1e-15)  # fmt: skip

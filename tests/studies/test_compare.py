@@ -20,6 +20,7 @@ from cli_run import run
 from scanvib.cli import main
 from scanvib.config.params import PRESETS, Config
 from scanvib.discrete.baselines import pi_design
+from scanvib.discrete.sampled import design_discrete
 from scanvib.sim.hybrid import run_design
 from scanvib.sim.metrics import compute_metrics
 from scanvib.sim.simulate import simulate
@@ -34,7 +35,7 @@ from scanvib.studies.compare import (
     scenarios,
 )
 from scanvib.studies.compare_report import FINISH_SLACK, recommended
-from scanvib.studies.suite import build_scenario, read_scenario, shipped_folder, suite_base
+from scanvib.suite import build_scenario, read_scenario, shipped_folder, suite_base
 
 #: The scenarios of the short CLI run (the raster job is run short in its own tests).
 SCENARIOS = ("flat", "rough", "mode_-20", "coulomb")
@@ -363,3 +364,20 @@ def test_batched_cells_equal_single_runs(bound: float | None) -> None:
         if want.ok:
             np.testing.assert_array_equal(got.result.data, want.result.data)
             assert got.result.config == cell.config
+
+
+def test_the_rig_method_is_the_rule_or_the_design_given() -> None:
+    from scanvib.studies.compare import study_sets
+    from scanvib.suite import suite_base
+    from scanvib.tuning.design import design_config
+
+    base = suite_base()
+    flat = scenarios(base)[0]
+    ruled = build_cell(flat, "rig")
+    assert ruled.design_config == design_config(flat.nominal)
+    # A base that is a rig controller (scanvib design's output, edited) is run as given.
+    mine = design_config(base).with_values("design", damping=0.1)
+    cell = build_cell(scenarios(mine)[0], "rig")
+    assert cell.design_config.design.damping == 0.1
+    assert np.array_equal(cell.design.Cu, design_discrete(cell.design_config).Cu)
+    assert "design.damping" in study_sets(base) and "design.damping" not in study_sets(mine)

@@ -168,7 +168,9 @@ def test_cli_continuous_preset_is_rejected(
     capsys: pytest.CaptureFixture[str], tmp_path: Path
 ) -> None:
     out = tmp_path / "never"
-    code, _, err = run(capsys, "experiment", "--out", str(out), "--preset", "paper")
+    # The defaults sample any preset at 1 kHz (the suite's base rig); a continuous one is refused.
+    code, _, err = run(capsys, "experiment", "--out", str(out), "--preset", "paper",
+                       "--set", "controller.sample_rate=0")  # fmt: skip
     assert code == 2 and err.count("\n") == 1 and "sample_rate" in err
     assert not out.exists()
 

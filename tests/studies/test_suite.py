@@ -17,7 +17,7 @@ from cli_run import run
 from scanvib.config.params import PRESETS
 from scanvib.rig.scan import job_duration
 from scanvib.studies.compare import METHODS, run_compare
-from scanvib.studies.suite import (
+from scanvib.suite import (
     build_scenario,
     load_suite,
     read_scenario,

@@ -12,6 +12,7 @@ is the JSON of ``scanvib analyze``, :meth:`Analysis.plot` draws the poles and
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -20,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from scanvib.analysis.limit_cycles import METHODS, LimitCyclePrediction, predict_limit_cycle
 from scanvib.analysis.maps import Grid, StabilityMap, stability_boundaries
 from scanvib.analysis.outputs import report_markdown, write_outputs
 from scanvib.analysis.stability import (
@@ -100,6 +102,9 @@ class Analysis:
         for an unstable or passive design).
     plant_poles, controller_poles : numpy.ndarray
         Open-loop poles of the plant and of the paper's controller.
+    limit_cycle : LimitCyclePrediction or None
+        The dead-zone loop's limit cycle (:mod:`scanvib.analysis.limit_cycles`;
+        None: not asked for).
 
     Examples
     --------
@@ -127,6 +132,7 @@ class Analysis:
     stability_boundaries: dict[str, dict[str, float | None]] | None
     plant_poles: np.ndarray
     controller_poles: np.ndarray
+    limit_cycle: LimitCyclePrediction | None = None
 
     @property
     def kind(self) -> str:
@@ -161,7 +167,9 @@ class Analysis:
         and natural frequency), ``dominant_pole``, ``gs_coefficients``
         {A1..A4}, ``gs_poles``, ``gs_stable``, ``routh_hurwitz``, ``a_z``,
         ``error_dynamics``, ``theorem1``, ``margins`` (null for a passive
-        design), ``stability_boundaries``, ``open_loop_poles``, ``units``.
+        design), ``stability_boundaries``, ``open_loop_poles``, ``limit_cycle``
+        (:meth:`scanvib.analysis.limit_cycles.LimitCyclePrediction.to_dict`; null
+        when not asked for), ``units``.
         """
         dom = self.dominant_pole
         dom_dict = dom.to_dict()
@@ -195,6 +203,7 @@ class Analysis:
                 "plant": _pairs(self.plant_poles),
                 "controller": _pairs(self.controller_poles),
             },
+            "limit_cycle": None if self.limit_cycle is None else self.limit_cycle.to_dict(),
             "units": "poles and frequencies in rad/s, phases in degrees, time in s",
         }
 
@@ -241,11 +250,19 @@ class Analysis:
     ) -> tuple[list[Path], list[StabilityMap]]:
         """Write the stability maps, Bode plots and ``analysis.md`` into the folder ``out``.
 
+        ``analysis.md`` ends with the limit-cycle section when there is a prediction.
+
         ``grids`` are the ``alpha``, ``T`` and ``beta`` axes of the maps (default:
         :func:`scanvib.analysis.maps.default_grids`). Returns the files and the
         maps (:func:`scanvib.analysis.outputs.write_outputs`).
         """
-        return write_outputs(self.config, self.to_dict(), out, grids)
+        written, maps = write_outputs(self.config, self.to_dict(), out, grids)
+        if self.limit_cycle is not None:  # its section closes analysis.md
+            from scanvib.io.files import write_text
+
+            md = Path(out) / "analysis.md"
+            write_text(md, md.read_text(encoding="utf-8") + "\n" + self.limit_cycle.markdown())
+        return written, maps
 
 
 def _extreme_field(config: Config) -> tuple[str, float] | None:
@@ -271,6 +288,7 @@ def analyze(
     beta_range: tuple[float, float] = DEFAULT_BETA_RANGE,
     Q_beta: Any = None,
     Q_z: Any = None,
+    limit_cycle: str = "orbit",
 ) -> Analysis:
     """The linear analysis of one design: poles, G_s, Routh-Hurwitz, margins, Theorem 1.
 
@@ -284,6 +302,11 @@ def analyze(
     Q_beta, Q_z : array_like, optional
         Theorem 1's Lyapunov weights (2×2 and 4×4, symmetric positive
         definite; a scalar q means q·I). Default: identity.
+    limit_cycle : {'orbit', 'df', 'off'}
+        The limit-cycle prediction (:func:`scanvib.analysis.limit_cycles.predict_limit_cycle`):
+        ``orbit`` (describing function and orbit searches, at most 3 × 60 s of orbit
+        time, 0.1-1 s), ``df`` (describing function only, milliseconds) or
+        ``off``.
 
     Returns
     -------
@@ -308,8 +331,17 @@ def analyze(
     >>> bool(np.allclose(poles, np.sort_complex(np.linalg.eigvals(closed_loop_model(a.config).A))))
     True
     """
+    if limit_cycle not in (*METHODS, "off"):
+        raise ParameterError(
+            f"limit_cycle = {limit_cycle!r} is unknown; allowed: {', '.join((*METHODS, 'off'))}"
+        )
     try:
-        return _analyze(config, beta_range=beta_range, Q_beta=Q_beta, Q_z=Q_z)
+        done = _analyze(config, beta_range=beta_range, Q_beta=Q_beta, Q_z=Q_z)
+        if limit_cycle == "off":
+            return done
+        return dataclasses.replace(
+            done, limit_cycle=predict_limit_cycle(config, method=limit_cycle)
+        )
     except (ArithmeticError, np.linalg.LinAlgError) as exc:
         field = _extreme_field(config)
         lo, hi = ANALYSIS_RANGE

@@ -53,6 +53,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--beta-range", metavar="START:STOP", help="Theorem 1 search range for β [1/s]")
     p.add_argument("--q-beta", metavar="Q", help="Q_β: q (q·I) or 2 diagonal entries")
     p.add_argument("--q-z", metavar="Q", help="Q_z: q (q·I) or 4 diagonal entries")
+    p.add_argument(
+        "--limit-cycle",
+        choices=("orbit", "df", "off"),
+        help="dead-zone limit cycle: describing function + orbit search (default, < ~1 s), "
+        "describing function only, or off (Eq. 17 and passive designs)",
+    )
     p = command(
         "sweep", runs.cmd_sweep, "simulate a grid or sample table; one CSV/Parquet row per run"
     )
@@ -72,24 +78,66 @@ def build_parser() -> argparse.ArgumentParser:
         "--connect-timeout", type=float, default=10.0, metavar="S", help="Dask connect timeout"
     )
     p = command(
-        "tune", runs.cmd_tune, "search alpha, beta, T for least vibration under constraints"
+        "tune",
+        runs.cmd_tune,
+        "search the paper's gains or the rig design's weights on the long-scan suite "
+        "(default: every scenario, 4 seeds, 30 s scans, MEMS sensors, 1 kHz, |u| <= 0.3)",
+        preset="mems",
     )
     p.add_argument("--out", required=True, metavar="FILE.toml", help="the chosen design")
+    p.add_argument(
+        "--family", choices=("paper", "rig"),
+        help="tune alpha, beta, T (paper) or the [design] weights (rig); default: rig if "
+        "controller.kind = rig, else paper",
+    )  # fmt: skip
+    p.add_argument(
+        "--scenario", dest="scenarios", action="append", metavar="NAME",
+        help="measure on this scenario only (repeatable; default: all)",
+    )  # fmt: skip
+    p.add_argument(
+        "--scenarios", dest="scenario_dir", metavar="DIR",
+        help="also the scenario files DIR/*.toml (format: scanvib.suite)",
+    )  # fmt: skip
+    p.add_argument(
+        "--seeds", type=int, default=4, metavar="N", help="seeds per scenario (default 4)"
+    )
     p.add_argument("--u-max", type=float, metavar="U", help="limit on max |u| [input units]")
-    p.add_argument("--speed-error", type=float, metavar="V", help="limit on |final speed error|")
-    p.add_argument("--pole-rate", type=float, metavar="R", help="dominant pole Re <= -R [1/s]")
+    p.add_argument(
+        "--speed-error", type=float, metavar="V",
+        help="limit on speed_error_rms [m/s] (default: 2%% of V_d)",
+    )  # fmt: skip
+    p.add_argument("--pole-rate", type=float, metavar="R", help="slowest pole Re <= -R [1/s]")
     p.add_argument(
         "--perturb",
         action="append",
         default=[],
         metavar="plant.KEY=VALUE|*FACTOR,...",
-        help="a perturbed plant for the worst case (repeatable)",
+        help="also run every scenario on this perturbed plant (repeatable; worst case)",
     )
     for name in ("alpha", "beta", "T"):
         lo, hi = {"alpha": (0, 200), "beta": (5, 400), "T": (0.01, 1)}[name]
-        p.add_argument(f"--{name}-range", metavar="LO:HI", help=f"search range (default {lo}:{hi})")
-    p.add_argument("--coarse", type=int, default=5, metavar="N", help="grid points per gain")
-    p.add_argument("--maxiter", type=int, default=60, metavar="N", help="COBYLA iterations")
+        p.add_argument(
+            f"--{name}-range", metavar="LO:HI",
+            help=f"--family paper: search range (default {lo}:{hi})",
+        )  # fmt: skip
+    p.add_argument(
+        "--range", dest="ranges", action="append", default=[], metavar="KEY=LO:HI",
+        help="search range of a tuned key, e.g. design.damping=-1:2 (repeatable)",
+    )  # fmt: skip
+    p.add_argument(
+        "--starts", type=int, default=8, metavar="N", help="random first candidates (default 8)"
+    )
+    p.add_argument(
+        "--maxiter",
+        type=int,
+        default=40,
+        metavar="N",
+        help="Nelder-Mead evaluations per start (40)",
+    )
+    p.add_argument(
+        "--confirm", type=int, default=8, metavar="N",
+        help="judge the start and the 5 best again on N more seeds; pick there (default 8; 0: off)",
+    )  # fmt: skip
     p.add_argument("--report", metavar="FILE.json", help="also write the search report")
     p = command(
         "experiment",
@@ -126,7 +174,7 @@ def build_parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     p.add_argument(
         "--scenarios", dest="scenario_dir", metavar="DIR",
-        help="also the scenario files DIR/*.toml (format: scanvib.studies.suite)",
+        help="also the scenario files DIR/*.toml (format: scanvib.suite)",
     )  # fmt: skip
     p.add_argument(
         "--method", dest="methods", action="append", metavar="NAME",
@@ -159,6 +207,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--acc-max", type=float, default=1.0, metavar="A", help="chirp/PRBS drive acc. [m/s²]"
     )
+    p = command(
+        "design",
+        rig.cmd_design,
+        "design the rig controller for a rig; write it as a complete configuration "
+        "(default rig: the long-scan suite's: mems, 1 kHz, |u| <= 0.3)",
+        preset="mems",
+    )
+    p.add_argument("--out", metavar="FILE.toml", required=True, help="the designed configuration")
     p = command("identify", rig.cmd_identify, "fit the plant to rig logs; write a params TOML")
     p.add_argument(
         "logs", nargs="+", metavar="LOG.csv", help="rig logs (scanvib.identify.logs format)"

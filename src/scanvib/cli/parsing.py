@@ -35,6 +35,7 @@ __all__ = [
     "parse_map_grid",
     "parse_perturbation",
     "parse_range",
+    "parse_range_item",
     "parse_sample_rate",
     "parse_weight",
     "with_flags",
@@ -45,7 +46,17 @@ TUNE_FLAGS = (
     ("u_max = ", "--u-max "),
     ("speed_error = ", "--speed-error "),
     ("pole_rate = ", "--pole-rate "),
-    ("fewer plants in perturb", "fewer --perturb plants"),
+    ("seeds = ", "--seeds "),
+    ("starts = ", "--starts "),
+    ("confirm = ", "--confirm "),
+    ("maxiter = ", "--maxiter "),
+    ("family = ", "--family "),
+    ("ranges key ", "--range key "),
+    ("ranges[", "search range["),
+    ("; maxiter ", "; --maxiter "),
+    (", starts ", ", --starts "),
+    (", seeds ", ", --seeds "),
+    ("a smaller maxiter or starts, fewer seeds", "a smaller --maxiter or --starts, fewer --seeds"),
 )
 
 
@@ -186,6 +197,27 @@ def parse_range(text: str, key: str) -> tuple[float, float]:
         return float(lo), float(hi)
     except ValueError:
         raise ConfigError(f"--{key}-range {text!r} is invalid; allowed: LO:HI") from None
+
+
+def parse_range_item(text: str) -> tuple[str, tuple[float, float]]:
+    """``KEY=LO:HI`` (one ``--range``) → (key, (lo, hi)), checked by the search.
+
+    Examples
+    --------
+    >>> parse_range_item("design.damping=-1:2")
+    ('design.damping', (-1.0, 2.0))
+    """
+    key, sep, span = text.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise ConfigError(f"--range {text!r} is invalid; allowed: SECTION.KEY=LO:HI")
+    lo, sep, hi = span.partition(":")
+    try:
+        if not sep:
+            raise ValueError
+        return key, (float(lo), float(hi))
+    except ValueError:
+        raise ConfigError(f"--range {text!r} is invalid; allowed: SECTION.KEY=LO:HI") from None
 
 
 def parse_perturbation(text: str, base: Config) -> dict[str, dict[str, Any]]:

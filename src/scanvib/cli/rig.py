@@ -1,4 +1,4 @@
-"""Commands for a real rig: testplan, identify, replay."""
+"""Commands for a real rig: design, testplan, identify, replay."""
 
 from __future__ import annotations
 
@@ -9,7 +9,43 @@ from scanvib.cli.common import assembled_from_args, config_from_args, json_line,
 from scanvib.config.effect import check_settings
 from scanvib.errors import ParameterError
 
-__all__ = ["cmd_identify", "cmd_replay", "cmd_testplan", "parse_offsets"]
+__all__ = ["cmd_design", "cmd_identify", "cmd_replay", "cmd_testplan", "parse_offsets"]
+
+
+def cmd_design(args: argparse.Namespace) -> int:
+    from scanvib.config.sources import to_toml
+    from scanvib.discrete.rig_design import closed_loop_poles
+    from scanvib.discrete.sample_rate import sample_rate_rule
+    from scanvib.io.files import write_text
+    from scanvib.suite import SUITE_BASE
+    from scanvib.tuning.design import DESIGN_SETS, design_config
+    from scanvib.version import __version__
+
+    built = assembled_from_args(args, SUITE_BASE)
+    config, explicit = built.config, set(built.explicit)
+    check_settings(config, explicit & DESIGN_SETS, fixed=DESIGN_SETS,
+                   fixed_why="scanvib design chooses it")  # fmt: skip
+    designed = design_config(config)
+    check_settings(designed, explicit - DESIGN_SETS)  # what counts is the designed controller's
+    outputs_for(args, config).file("--out", args.out)
+    rule = sample_rate_rule(designed)
+    slowest = max(p.real for p in closed_loop_poles(designed))
+    w = designed.design
+    header = (
+        f"# scanvib {__version__} design: the rig controller (controller.kind = 'rig') for this\n"
+        "# rig, weights by the rule of scanvib.tuning.design; run it with\n"
+        "#   scanvib simulate --config THIS_FILE\n"
+        f"# closed loop: slowest pole Re p = {slowest:.4g} 1/s; sampled at "
+        f"{designed.controller.sample_rate:g} Hz, spectral radius {rule['spectral_radius']:.6g}\n\n"
+    )
+    write_text(args.out, header + to_toml(designed))
+    print(json_line({"out": args.out, "ref_omega": w.ref_omega,
+                     "speed_bandwidth": w.speed_bandwidth, "damping": w.damping,
+                     "centring": w.centring, "estimator_time": w.estimator_time,
+                     "offset_tracking": designed.controller.offset_tracking,
+                     "slowest_pole": slowest, "spectral_radius": rule["spectral_radius"],
+                     "min_rate_hz": rule["min_rate_hz"]}))  # fmt: skip
+    return 0
 
 
 def cmd_testplan(args: argparse.Namespace) -> int:

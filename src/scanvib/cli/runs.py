@@ -10,8 +10,9 @@ from pathlib import Path
 
 from scanvib.cli.common import assembled_from_args, config_from_args, json_line, outputs_for, warn
 from scanvib.config.effect import check_settings
+from scanvib.config.params import Config
 from scanvib.config.sources import to_toml
-from scanvib.errors import ConfigError, ScanvibError
+from scanvib.errors import ConfigError, ParameterError, ScanvibError
 
 __all__ = ["cmd_analyze", "cmd_config", "cmd_paper", "cmd_simulate", "cmd_sweep", "cmd_tune"]
 
@@ -40,6 +41,55 @@ def cmd_paper(args: argparse.Namespace) -> int:
     return 0
 
 
+#: ``analyze`` flags about Eq. (17) alone (G_s, Theorem 1, the α/β/T maps, its limit cycle).
+PAPER_ANALYSIS_FLAGS = ("alpha_grid", "T_grid", "beta_grid", "beta_range", "q_beta", "q_z",
+                        "limit_cycle")  # fmt: skip
+
+
+def _analysis_outputs(args: argparse.Namespace, config: Config) -> str | None:
+    """Claim ``analyze``'s outputs (``--out DIR`` with its ``analysis.json``, ``--json``)."""
+    outputs = outputs_for(args, config)
+    json_path = args.json
+    if args.out is not None:
+        default_json = str(Path(args.out) / "analysis.json")
+        outputs.folder("--out", args.out, companions=[default_json])
+        json_path = default_json if json_path is None else json_path
+    if json_path is not None:
+        outputs.file("--json", json_path)
+    return json_path
+
+
+def _analyze_rig(args: argparse.Namespace, config: Config) -> int:
+    """``analyze`` of the rig controller: poles, sample-rate rule, margins (no Eq. 17 parts)."""
+    from scanvib.analysis.rig_analysis import analyze_rig
+    from scanvib.io.files import prepare_dir, provenance, write_json
+
+    for name in PAPER_ANALYSIS_FLAGS:
+        if getattr(args, name) is not None:
+            flag = "--" + name.replace("_", "-")
+            raise ParameterError(
+                f"{flag} has no effect while controller.kind = 'rig' (it analyses Eq. 17); "
+                f"allowed: leave {flag} unset, or controller.kind = 'paper'"
+            )
+    json_path = _analysis_outputs(args, config)
+    result = analyze_rig(config)
+    analysis = result.to_dict()
+    if args.out is not None:
+        prepare_dir(args.out)
+        analysis["files"] = [str(p) for p in result.write(args.out)]
+    if json_path is None:
+        print(json.dumps(provenance(config, **analysis), indent=2, default=str))
+        return 0
+    write_json(json_path, provenance(config, **analysis))
+    dom, m, r = analysis["dominant_pole"], analysis["margins"], analysis["sample_rate_rule"]
+    print(f"stable: {analysis['stable']} (max Re p = {analysis['max_real_part']:.4g} 1/s; "
+          f"sampled loop spectral radius {r['spectral_radius']:.6g})")  # fmt: skip
+    print(f"dominant pole: {dom['re']:.4g}{dom['im']:+.4g}j rad/s, damping {dom['damping']:.3g}")
+    print(f"margins at the motor input: gain {m['gain_margin_db']:.4g} dB, phase "
+          f"{m['phase_margin_deg']:.4g} deg, delay {m['delay_margin_s']:.4g} s")  # fmt: skip
+    return 0
+
+
 def cmd_analyze(args: argparse.Namespace) -> int:
     from scanvib.analysis.maps import default_grids
     from scanvib.analysis.report import analyze
@@ -49,6 +99,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 
     # Validate every input before touching the file system.
     config = config_from_args(args)
+    if config.controller.kind == "rig":
+        return _analyze_rig(args, config)
     defaults = default_grids()
     grids = {
         name: parse_map_grid(name, text) if (text := getattr(args, f"{name}_grid")) else grid
@@ -57,17 +109,13 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     beta_range = parse_beta_range(args.beta_range) if args.beta_range else DEFAULT_BETA_RANGE
     q_beta = parse_weight(args.q_beta, 2, "Q_beta") if args.q_beta else None
     q_z = parse_weight(args.q_z, 4, "Q_z") if args.q_z else None
-    outputs = outputs_for(args, config)
-    json_path = args.json
-    if args.out is not None:
-        default_json = str(Path(args.out) / "analysis.json")
-        outputs.folder("--out", args.out, companions=[default_json])
-        json_path = default_json if json_path is None else json_path
-    if json_path is not None:
-        outputs.file("--json", json_path)
+    json_path = _analysis_outputs(args, config)
     if args.out is not None:
         prepare_dir(args.out)
-    result = analyze(config, beta_range=beta_range, Q_beta=q_beta, Q_z=q_z)
+    result = analyze(
+        config, beta_range=beta_range, Q_beta=q_beta, Q_z=q_z,
+        limit_cycle=args.limit_cycle or "orbit",
+    )  # fmt: skip
     analysis = result.to_dict()
     if args.out is not None:
         written, maps = result.write(args.out, grids)
@@ -93,6 +141,15 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         )
     print(f"G_s stable (Routh-Hurwitz): {analysis['gs_stable']}")
     print(f"Theorem 1 sufficient conditions hold: {t1['holds']}; minimal beta {t1['minimal_beta']}")
+    if (lc := analysis["limit_cycle"]) is not None:
+        cycle = (
+            f"{lc['frequency_hz']:.4g} Hz, {1e3 * lc['amplitude_m_s']:.4g} mm/s in ẋ_t − v_td"
+            if lc["sustained"]
+            else "none"
+        )
+        rest = lc.get("from_rest")
+        reached = "" if rest is None else f"; reached from rest: {rest['sustained']}"
+        print(f"limit cycle ({lc['loop']} loop, {lc['method']}): {cycle}{reached}")
     print(
         f"wrote {json_path}"
         + (f" and {len(analysis['files'])} files to {args.out}" if args.out is not None else "")
@@ -142,28 +199,61 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_tune(args: argparse.Namespace) -> int:
-    from scanvib.cli.parsing import TUNE_FLAGS, parse_perturbation, parse_range, with_flags
-    from scanvib.errors import ScanvibError
+    """``tune``: the family's values that minimise the suite objective (scanvib.tuning.tune)."""
+    from scanvib.cli.parsing import (
+        TUNE_FLAGS,
+        parse_perturbation,
+        parse_range,
+        parse_range_item,
+        with_flags,
+    )
+    from scanvib.errors import ParameterError
     from scanvib.io.files import check_file_target, provenance, write_json, write_text
-    from scanvib.tuning.tune import STUDY_SETS, check_limits, search, tune_spec
+    from scanvib.suite import SUITE_BASE
+    from scanvib.tuning.tune import family_of, search, study_configs, tune_spec
 
-    config = config_from_args(args, fixed=STUDY_SETS, fixed_why="tune searches it")
+    built = assembled_from_args(args, SUITE_BASE)
+    family = family_of(built.config, args.family)
+    kind = built.config.controller.kind
+    if "controller.kind" in built.explicit and kind != family:
+        raise ParameterError(
+            f"controller.kind = {kind} has no effect here: tune --family {family} runs the "
+            f"{family} controller; allowed: leave controller.kind unset or --family {kind}"
+            if kind in ("paper", "rig")
+            else f"controller.kind = {kind} cannot be tuned; allowed: paper or rig"
+        )
+    old = [f"--{k}-range" for k in ("alpha", "beta", "T") if getattr(args, f"{k}_range")]
+    if old and family != "paper":
+        raise ParameterError(
+            f"{old[0]} is for --family paper; allowed with --family {family}: "
+            "--range design.KEY=LO:HI"
+        )
+    check_settings(built.config, built.explicit,
+                   runs=study_configs(built.config, family, args.scenario_dir))  # fmt: skip
+    config = built.config
     outputs = outputs_for(args, config)
     outputs.file("--out", args.out)
     if args.report is not None:
         outputs.file("--report", args.report)
     start = time.perf_counter()
-    limits = {"u_max": args.u_max, "speed_error": args.speed_error, "pole_rate": args.pole_rate}
-    try:  # the order of the checks: limits, coarse, maxiter, ranges, plants, gains, effort
-        check_limits(**limits, coarse=args.coarse, maxiter=args.maxiter)
+    try:
         ranges = {
             f"controller.{key}": parse_range(text, key)
             for key in ("alpha", "beta", "T")
             if (text := getattr(args, f"{key}_range"))
         }
+        for item in args.ranges:
+            key, span = parse_range_item(item)
+            if key in ranges:
+                raise ConfigError(f"--range {item!r} repeats the range of {key}")
+            ranges[key] = span
         perturb = [parse_perturbation(p, config) for p in args.perturb]
-        spec = tune_spec(config, **limits, perturb=perturb, ranges=ranges, coarse=args.coarse,
-                         maxiter=args.maxiter)  # fmt: skip
+        spec = tune_spec(
+            config, family=family, scenarios=args.scenarios, folder=args.scenario_dir,
+            seeds=args.seeds, u_max=args.u_max, speed_error=args.speed_error,
+            pole_rate=args.pole_rate, perturb=perturb, ranges=ranges, starts=args.starts,
+            maxiter=args.maxiter, confirm=args.confirm,
+        )  # fmt: skip
     except ScanvibError as exc:
         raise with_flags(exc, TUNE_FLAGS) from None
     check_file_target(args.out)
@@ -172,24 +262,26 @@ def cmd_tune(args: argparse.Namespace) -> int:
     result = search(config, spec)
     if not result.best.feasible:
         raise ConfigError(
-            f"no design meets the constraints (least violation {result.best.violation:.3g} at "
-            f"alpha={result.best.design[0]:.4g}, beta={result.best.design[1]:.4g}, "
-            f"T={result.best.design[2]:.4g}); loosen a limit or widen the ranges"
+            f"every candidate had a failed run (the start: {result.start.failed} of "
+            f"{len(result.spec.scenarios) * result.spec.seeds} runs); narrow the ranges"
         )
     write_text(args.out, result.to_toml())
     if args.report:
         write_json(args.report, provenance(result.config, **result.to_dict()))
-    print(f"{'design':<14}{'alpha':>9}{'beta':>9}{'T':>9}{'vib_rms':>11}{'u_max':>9}"
-          f"{'|v_err|':>10}{'pole Re':>9}  feasible")  # fmt: skip
-    for name, e in (("chosen", result.best), ("paper (60/160/0.1)", result.paper)):
-        a, b, t = e.design
-        print(
-            f"{name[:14]:<14}{a:>9.4g}{b:>9.4g}{t:>9.4g}{e.vib_rms:>11.4g}{e.u_max:>9.4g}"
-            f"{e.speed_error:>10.3g}{e.pole_real:>9.4g}  {e.feasible}"
-        )
+    names = list(result.best.per_scenario)
+    print(f"{'candidate':<10}{'J [dB]':>9}{'mean dB':>9}{'penalty':>9}"
+          + "".join(f"{n[:9]:>10}" for n in names))  # fmt: skip
+    for label, e in (("chosen", result.best), ("start", result.start)):
+        print(f"{label:<10}{e.objective:>9.2f}{e.mean_db:>9.2f}{e.penalty:>9.2f}"
+              + "".join(f"{e.per_scenario[n]:>+10.2f}" for n in names))  # fmt: skip
+    values = ", ".join(f"{k.key} = {v:.4g}" for k, v in zip(spec.knobs, result.best.values,
+                                                              strict=True))  # fmt: skip
+    print(f"chosen ({family}): {values}")
+    confirmed = f", best {len(result.confirmed)} on {spec.seeds + spec.confirm} seeds"
     print(
-        f"wrote {args.out} ({result.evaluations} designs simulated, "
-        f"{result.coarse_evaluations} in the coarse sweep) in {time.perf_counter() - start:.1f} s"
+        f"wrote {args.out} ({result.evaluations} candidates x {len(spec.scenarios)} scenarios "
+        f"x {spec.seeds} seeds{confirmed if spec.confirm else ''}) in "
+        f"{time.perf_counter() - start:.1f} s"
     )
     return 0
 

@@ -6,7 +6,8 @@ import argparse
 import sys
 import time
 
-from scanvib.cli.common import config_from_args, outputs_for
+from scanvib.cli.common import assembled_from_args, config_from_args, outputs_for
+from scanvib.config.effect import check_settings
 
 __all__ = ["cmd_compare", "cmd_experiment", "cmd_export_c", "cmd_robustness"]
 
@@ -73,27 +74,24 @@ def cmd_robustness(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from functools import partial
 
     from scanvib.errors import ParameterError
     from scanvib.io.files import prepare_dir
     from scanvib.studies.compare import (
         COMPARE_DEFAULTS,
-        STUDY_SETS,
         run_compare,
         select,
         study_configs,
+        study_sets,
     )
     from scanvib.studies.compare_report import recommended, write_compare
 
     folder = args.scenario_dir
-    config = config_from_args(
-        args,
-        COMPARE_DEFAULTS,
-        fixed=STUDY_SETS,
-        fixed_why="the comparison sets it for each method and scenario",
-        runs=partial(study_configs, folder=folder),
-    )
+    built = assembled_from_args(args, COMPARE_DEFAULTS)
+    config = built.config
+    check_settings(config, built.explicit, fixed=study_sets(config),
+                   fixed_why="the comparison sets it for each method and scenario",
+                   runs=study_configs(config, folder=folder))  # fmt: skip
     # Validate every scenario file, name and size before touching the file system.
     chosen, _ = select(config, args.scenarios, args.methods, folder)
     if args.list:

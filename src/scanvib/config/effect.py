@@ -123,6 +123,12 @@ RULES: tuple[Rule, ...] = (
         ("controller.kind",),
     ),
     Rule(
+        tuple(f"design.{name}" for name in SECTIONS["design"].__dataclass_fields__),  # type: ignore[attr-defined]
+        lambda c: c.controller.kind == "rig",
+        "controller.kind = 'rig'",
+        ("controller.kind",),
+    ),
+    Rule(
         ("controller.passive_input",),
         lambda c: c.controller.kind == "passive",
         "controller.kind = 'passive'",
@@ -311,10 +317,15 @@ def check_settings(
 
 
 def effective_dict(config: Config) -> dict[str, dict[str, Any]]:
-    """``config.to_dict()`` without the fields that take no effect (see :data:`RULES`)."""
+    """``config.to_dict()`` without the fields that take no effect (see :data:`RULES`).
+
+    A section none of whose fields takes effect (``[design]`` unless
+    ``controller.kind = 'rig'``) is left out.
+    """
     inert = inert_keys(config)
     full = config.to_dict()
-    return {
+    kept = {
         section: {k: v for k, v in entries.items() if f"{section}.{k}" not in inert}
         for section, entries in full.items()
     }
+    return {section: entries for section, entries in kept.items() if entries}

@@ -25,6 +25,7 @@ import math
 from dataclasses import MISSING, dataclass, field, fields, replace
 from typing import Any
 
+from scanvib.config.design_params import DesignParams
 from scanvib.config.rig_params import (
     ActuatorParams,
     FaultParams,
@@ -44,6 +45,7 @@ __all__ = [
     "ActuatorParams",
     "Config",
     "ControllerParams",
+    "DesignParams",
     "FaultParams",
     "PlantParams",
     "ReferenceParams",
@@ -111,9 +113,11 @@ class ControllerParams(Validated):
 
     Attributes
     ----------
-    kind : {'paper', 'passive'}
+    kind : {'paper', 'passive', 'rig'}
         ``paper``: the dynamic output feedback of Eq. (17). ``passive``: a
-        constant motor input.
+        constant motor input. ``rig``: the sampled rig controller beyond the
+        paper, with the weights of the ``[design]`` section
+        (:mod:`scanvib.config.design_params`; ``scanvib design`` writes one).
     alpha : float
         Virtual damping gain α of Eq. (6), in 1/s.
     beta : float
@@ -147,7 +151,11 @@ class ControllerParams(Validated):
     """
 
     SECTION = "controller"
-    kind: str = choice("paper", ("paper", "passive"), "paper = Eq. (17), passive = constant u")
+    kind: str = choice(
+        "paper",
+        ("paper", "passive", "rig"),
+        "paper = Eq. (17), passive = constant u, rig = the [design] controller",
+    )
     alpha: float = num(60.0, "1/s", ge=0.0, doc="α, virtual damping gain (Eq. 6)")
     beta: float = num(160.0, "1/s", gt=0.0, doc="β, controller gain (Eq. 17)")
     T: float = num(0.1, "s", gt=0.0, doc="T, estimator time constant (Eq. 11)")
@@ -170,6 +178,16 @@ class ControllerParams(Validated):
     offset_tracking: float = num(
         0.0, "s", ge=0.0, doc="time constant of the x̃̈_s offset tracker; 0 = off"
     )
+
+    @property
+    def error_alpha(self) -> float:
+        """α of the recorded error signals x̃̇_t, x̃̈_t (Eqs. 9, 12), in 1/s.
+
+        The controller's α, except for the rig controller, which has no virtual
+        damping term: 0, so the records are the plain tracking errors ẋ_t − v_td
+        and ẍ_t − v̇_td.
+        """
+        return 0.0 if self.kind == "rig" else self.alpha
 
     def to_dict(self) -> dict[str, Any]:
         out = super().to_dict()
@@ -278,6 +296,7 @@ class Config:
 
     plant: PlantParams = field(default_factory=PlantParams)
     controller: ControllerParams = field(default_factory=ControllerParams)
+    design: DesignParams = field(default_factory=DesignParams)
     reference: ReferenceParams = field(default_factory=ReferenceParams)
     simulation: SimulationParams = field(default_factory=SimulationParams)
     actuator: ActuatorParams = field(default_factory=ActuatorParams)
@@ -296,6 +315,11 @@ class Config:
             )
         if self.controller.sample_rate > 0:
             return
+        if self.controller.kind == "rig":
+            raise ParameterError(
+                "controller.kind = 'rig' is a sampled design and needs a sampled controller; "
+                "allowed: controller.sample_rate > 0 (e.g. 1000)"
+            )
         rig = {
             "sensors.enabled": self.sensors.enabled,
             "surface.profile": self.surface.profile != "none",
@@ -339,6 +363,7 @@ class Config:
 SECTIONS: dict[str, type[Validated]] = {
     "plant": PlantParams,
     "controller": ControllerParams,
+    "design": DesignParams,
     "reference": ReferenceParams,
     "simulation": SimulationParams,
     "actuator": ActuatorParams,

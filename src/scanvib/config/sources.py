@@ -371,9 +371,13 @@ def to_toml(config: Config) -> str:
 
     inert = inert_keys(config)
     full = config.to_dict()
+    effective = effective_dict(config)
     parts = []
-    for section, entries in effective_dict(config).items():
-        text = tomli_w.dumps({section: entries})
+    for section in full:
+        # A section none of whose keys counts is shown as a comment block.
+        text = tomli_w.dumps({section: effective[section]}) if section in effective else (
+            f"# [{section}]\n"
+        )  # fmt: skip
         notes = [
             f"# {line}  (no effect without {inert[f'{section}.{k}']})"
             for k, v in full[section].items()

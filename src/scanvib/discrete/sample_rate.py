@@ -20,6 +20,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from scanvib.config.params import Config
+from scanvib.discrete.rig_design import closed_loop_poles
 from scanvib.discrete.sampled import M_CMD, N_CTRL, N_MEAS, DiscreteDesign, design_discrete
 from scanvib.errors import SAMPLE_RATE, ParameterError, RunRefusedError
 
@@ -158,7 +159,7 @@ def sample_rate_rule(config: Config) -> dict[str, Any]:
 
     ctrl = config.controller
     rate, delay = ctrl.sample_rate, ctrl.delay
-    poles = closed_loop_model(config).poles()
+    poles = closed_loop_poles(config) if ctrl.kind == "rig" else closed_loop_model(config).poles()
     w_max = float(max(abs(p) for p in poles))
     d = design_discrete(config)
     phi = plant_zoh(config, d.period)

@@ -5,7 +5,8 @@ Eq. (10) is linear in its state
 
     c = [q₁, q₂, u_c, v_td, v̇_td, b̂]
 
-(b̂: the offset tracker, beyond the paper) and its inputs, the measurements
+(b̂: the offset tracker, beyond the paper; the layout of every design,
+:mod:`scanvib.discrete.layout`) and its inputs, the measurements
 and the speed command,
 
     m = [ẋ_t, ẍ_t, ẍ_s, V_cmd]
@@ -54,6 +55,21 @@ from scipy.linalg import expm
 
 from scanvib.config import sensor_limits
 from scanvib.config.params import Config
+from scanvib.discrete.layout import (
+    CATD,
+    CBIAS,
+    CQ1,
+    CQ2,
+    CU,
+    CVTD,
+    M_ACC,
+    M_CMD,
+    M_HEAD,
+    M_VEL,
+    N_CTRL,
+    N_MEAS,
+)
+from scanvib.discrete.rig_design import rig_matrices
 from scanvib.errors import ParameterError
 from scanvib.model.controller import control_rate, error_signals, estimator_rates, feedforward
 from scanvib.model.reference import reference_jerk
@@ -85,11 +101,6 @@ __all__ = [
     "substeps",
     "zoh",
 ]
-
-N_CTRL = 6
-CQ1, CQ2, CU, CVTD, CATD, CBIAS = range(N_CTRL)
-N_MEAS = 4
-M_VEL, M_ACC, M_HEAD, M_CMD = range(N_MEAS)
 
 
 @njit(cache=True)
@@ -346,14 +357,24 @@ def design(
     recover: int = 10,
     clip: np.ndarray | None = None,
 ) -> DiscreteDesign:
-    """Discretise the controller of ``config`` at ``sample_rate`` (Hz), ZOH-exact."""
+    """Discretise the controller of ``config`` at ``sample_rate`` (Hz), ZOH-exact.
+
+    The paper's controller and the passive input come from
+    :func:`continuous_matrices`, :func:`output_row` and :func:`feedthrough_row`;
+    the rig controller (``controller.kind = 'rig'``) from
+    :func:`scanvib.discrete.rig_design.rig_matrices`.
+    """
     h = sample_period(sample_rate)
-    Ad, Bd = zoh(*continuous_matrices(config), h)
+    if config.controller.kind == "rig":
+        A, B, Cu, Du = rig_matrices(config)
+    else:
+        (A, B), Cu, Du = continuous_matrices(config), output_row(config), feedthrough_row(config)
+    Ad, Bd = zoh(A, B, h)
     passive = config.controller.kind == "passive"
     return DiscreteDesign(
         Ad=Ad,
         Bd=Bd,
-        Cu=output_row(config),
+        Cu=Cu,
         period=h,
         u_max=u_max,
         rate_max=rate_max,
@@ -363,7 +384,7 @@ def design(
         spike=spike,
         stuck=stuck,
         recover=recover,
-        Du=feedthrough_row(config),
+        Du=Du,
         monitor=not passive,
         clip=np.full(2, np.inf) if clip is None else np.asarray(clip, dtype=float),
     )

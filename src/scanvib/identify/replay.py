@@ -260,7 +260,7 @@ def replay(
     ctrl = replay_design(config, rate, _quiet_channels(config, log, rate, warn))
     source = _set_offsets(ctrl, config, log, rate, offsets, warn)
     command = speed_command(config, rate, log.n)
-    alpha, T = config.controller.alpha, config.controller.T
+    alpha, T = config.controller.error_alpha, config.controller.T
     m = np.empty((log.n, N_MEAS))
     m[:, M_VEL], m[:, M_ACC], m[:, M_HEAD], m[:, M_CMD] = (log.drive_vel, log.drive_acc,
                                                           log.head_acc, command)  # fmt: skip

@@ -99,7 +99,7 @@ _FIELDS: tuple[tuple[str, str, Callable[[Config], Any]], ...] = (
     ("friction_coulomb", "f8", lambda c: c.plant.friction_coulomb),
     ("friction_viscous", "f8", lambda c: c.plant.friction_viscous),
     ("stick_velocity", "f8", lambda c: c.plant.stick_velocity),
-    ("alpha", "f8", lambda c: c.controller.alpha),
+    ("alpha", "f8", lambda c: c.controller.error_alpha),
     ("beta", "f8", lambda c: c.controller.beta),
     ("T", "f8", lambda c: c.controller.T),
     ("passive_input", "f8", lambda c: c.passive_input),

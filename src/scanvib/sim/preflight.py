@@ -57,6 +57,7 @@ import numpy as np
 from numba import njit
 
 from scanvib.config.params import Config
+from scanvib.discrete import rig_design
 from scanvib.discrete.sample_rate import sampled_rule_failure
 from scanvib.discrete.sampled import substeps
 from scanvib.errors import (
@@ -131,14 +132,21 @@ def loop_jacobian(p: Any, J: np.ndarray) -> None:
 def loop_poles(config: Config) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(loop, reference, plant) poles of the linearised run, in rad/s.
 
-    ``loop``: the closed loop (a passive design: plant and estimator, u_c held);
-    ``reference``: the filter of Eq. (10); ``plant``: [ẋ_t, x̃_s, x̃̇_s] at held u.
+    ``loop``: the closed loop (a passive design: plant and estimator, u_c held;
+    the rig controller: :func:`scanvib.discrete.rig_design.closed_loop_poles`, its
+    own reference included); ``reference``: the filter of Eq. (10); ``plant``:
+    [ẋ_t, x̃_s, x̃̇_s] at held u.
     """
     J = np.empty((N_JAC, N_JAC))
     loop_jacobian(pack(config), J)
     n = N_LOOP - 1 if config.controller.kind == "passive" else N_LOOP
+    loop = (
+        rig_design.closed_loop_poles(config)
+        if config.controller.kind == "rig"
+        else np.linalg.eigvals(J[:n, :n])
+    )
     return (
-        np.linalg.eigvals(J[:n, :n]),
+        loop,
         np.linalg.eigvals(J[N_LOOP:, N_LOOP:]),
         np.linalg.eigvals(J[:3, :3]),
     )

@@ -15,6 +15,12 @@ method           design and tuning rule
 ================ ===============================================================
 ``paper``        Eq. (17) with the configuration's α, β, T (Section 4: 60, 160, 0.1)
 ``paper_ff``     the same plus the speed feed-forward u_ff (beyond the paper)
+``paper_tuned``  Eq. (17) with α, β, T re-tuned on the suite by ``scanvib tune
+                 --family paper`` (:data:`PAPER_TUNED`)
+``rig``          the rig controller (:mod:`scanvib.discrete.rig_design`) with the
+                 weights ``scanvib design`` chooses for the nominal rig
+                 (:func:`scanvib.tuning.design.design_config`), or those of a base
+                 configuration that is one (``--config design.toml``)
 ``pi``           PI speed loop on ẋ_t, both closed-loop poles at −ω_c, ω_c = the
                  reference's ω (:func:`scanvib.discrete.baselines.pi_gains`)
 ``pi_zvd``       that PI with its speed command convolved with a ZVD shaper
@@ -31,7 +37,7 @@ method           design and tuning rule
 Every method follows the same reference filter of Eq. (10) on its command.
 The open-loop inputs read no sensor, so their fault monitor is off.
 
-Scenarios (:func:`scenarios`): the long-scan suite of :mod:`scanvib.studies.suite`,
+Scenarios (:func:`scenarios`): the long-scan suite of :mod:`scanvib.suite`,
 named TOML files on top of the base rig (the ``mems`` preset at 1 kHz with the
 causal hold, |u| ≤ 0.3, 30 s runs scored from 1 s: :data:`COMPARE_DEFAULTS`), plus
 the user's files of ``--scenarios DIR``: ``flat``, ``rough``, ``seams``,
@@ -83,7 +89,7 @@ from scanvib.sim.batch import simulate_many
 from scanvib.sim.hybrid import run_design
 from scanvib.sim.metrics import METRIC_NAMES, SETTLING_BAND, compute_metrics, rms
 from scanvib.sim.simulate import SimulationResult
-from scanvib.studies.suite import (
+from scanvib.suite import (
     RASTER_TAIL_MAX,
     RASTER_TAIL_TAUS,
     SUITE_BASE,
@@ -91,6 +97,7 @@ from scanvib.studies.suite import (
     load_suite,
     raster_tail,
 )
+from scanvib.tuning.design import DESIGN_SETS, design_config
 
 __all__ = [
     "COMPARE_DEFAULTS",
@@ -99,6 +106,7 @@ __all__ = [
     "EXTRA_NAMES",
     "METHODS",
     "MODE_ERRORS",
+    "PAPER_TUNED",
     "RASTER_TAIL_MAX",
     "RASTER_TAIL_TAUS",
     "SHAPED",
@@ -122,6 +130,7 @@ __all__ = [
     "select",
     "slower",
     "study_configs",
+    "study_sets",
     "velocity_matched_design",
     "vib_rms_end",
 ]
@@ -149,6 +158,36 @@ STUDY_SETS: frozenset[str] = frozenset(
     {"controller.kind", "controller.feedforward", "controller.passive_input"}
 )
 
+#: Eq. (17) re-tuned on the long-scan suite (``paper_tuned``): what ``scanvib tune
+#: --family paper`` chose with its defaults on 2026-12-19 (the suite's base rig, every
+#: scenario, 4 seeds and 8 more to confirm; :mod:`scanvib.tuning.suite_objective`),
+#: rounded to three digits. Feed-forward and the offset tracker stay off, as in the paper.
+PAPER_TUNED: dict[str, Any] = {
+    "alpha": 4.87, "beta": 37.0, "T": 0.150, "feedforward": False, "offset_tracking": 0.0,
+}  # fmt: skip
+
+
+def study_sets(config: Config) -> frozenset[str]:
+    """The fields the comparison sets itself on the base ``config`` (refused if the user sets them).
+
+    :data:`STUDY_SETS`, and the rig controller's ``[design]`` weights, which the
+    ``rig`` method takes from ``scanvib design``'s rule. A base that *is* a rig
+    controller (``controller.kind = 'rig'``, e.g. ``--config design.toml``) is the
+    ``rig`` method's design as given: its kind and weights count.
+
+    Examples
+    --------
+    >>> from scanvib.config.params import PRESETS
+    >>> "design.damping" in study_sets(PRESETS["mems"])
+    True
+    >>> sorted(study_sets(PRESETS["mems"].with_values("controller", kind="rig")))
+    ['controller.feedforward', 'controller.passive_input']
+    """
+    if config.controller.kind == "rig":
+        return STUDY_SETS - {"controller.kind"}
+    return STUDY_SETS | {key for key in DESIGN_SETS if key.startswith("design.")}
+
+
 #: Method name → (legend label, tuning rule), in table order.
 METHODS: dict[str, tuple[str, str]] = {
     "paper": ("Eq. (17)", "paper's α, β, T"),
@@ -156,6 +195,8 @@ METHODS: dict[str, tuple[str, str]] = {
         "Eq. (17) + feed-forward",
         "paper's α, β, T; u_ff = (m_t/b_t)(v̇_td + (c_t/m_t) v_td)",
     ),
+    "paper_tuned": ("Eq. (17) re-tuned", "α, β, T from scanvib tune --family paper (suite)"),
+    "rig": ("rig controller", "scanvib design's rule for the nominal rig"),
     "pi": ("PI", "poles at −ω_c (double), ω_c = ω of Eq. (10)"),
     "pi_zvd": ("PI + ZVD shaper", "PI rule; ZVD at the nominal (f_n, ζ)"),
     "pi_ei": ("PI + EI shaper", f"PI rule; EI (V_tol = {EI_VTOL:g}) at the nominal (f_n, ζ)"),
@@ -212,7 +253,7 @@ def sampled_base(config: Config) -> Config:
 def scenarios(base: Config, folder: str | Path | None = None) -> list[Scenario]:
     """The suite's scenarios on ``base`` sampled (:func:`sampled_base`), and ``folder``'s.
 
-    See :func:`scanvib.studies.suite.load_suite`.
+    See :func:`scanvib.suite.load_suite`.
     """
     return load_suite(sampled_base(base), folder)
 
@@ -240,6 +281,10 @@ def method_config(config: Config, method: str) -> Config:
         raise KeyError(method)
     if method in ("paper", "paper_ff"):
         return config.with_values("controller", kind="paper", feedforward=method == "paper_ff")
+    if method == "paper_tuned":
+        return config.with_values("controller", kind="paper", **PAPER_TUNED)
+    if method == "rig":  # the configuration's own design (scanvib design's output), or the rule's
+        return config if config.controller.kind == "rig" else design_config(config)
     if method.startswith("passive"):
         cfg = config.with_values("controller", kind="passive", passive_input=None, alpha=0.0)
         return slower(cfg) if method == "passive_slow" else cfg
@@ -267,7 +312,7 @@ def velocity_matched_design(config: Config) -> DiscreteDesign:
 
 def design_method(nominal: Config, method: str) -> tuple[DiscreteDesign, Shaper | None]:
     """The design of ``method`` from the nominal configuration of that method."""
-    if method in ("paper", "paper_ff"):
+    if method in ("paper", "paper_ff", "paper_tuned", "rig"):
         return design_discrete(nominal), None
     if method.startswith("passive"):
         return velocity_matched_design(nominal), None

@@ -282,7 +282,7 @@ the scan distance D = V_d·T/2; on the raster job, the first time after which |�
 within 2% of the nominal V_d to the end of the run (the drive has come to rest). —: not
 within the run. **vib_rms_end**: RMS of x̃̈_s over the last quarter of the scan window.
 settling_time is undefined for the raster job (the command ends at 0). The scenarios are
-the long-scan suite's (`scanvib compare --list`; files in `scanvib.studies.scenarios`).
+the long-scan suite's (`scanvib compare --list`; files in `scanvib.suite.scenarios`).
 The recommendation below is generated from these numbers by the rules in
 `scanvib.studies.compare_report`: among the methods that finished within {slack:g}% of the
 fastest, the lowest vib_rms wins."""

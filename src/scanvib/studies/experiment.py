@@ -13,8 +13,10 @@ keeps their trajectories, the seed spread in chunks of plates, metrics only.
 Defaults (:data:`EXPERIMENT_DEFAULTS`, each can be overridden): a ``random``
 plate with the surface defaults (10 µm RMS, 2 mm correlation length; being
 stationary, its window RMS belongs to the plate, not to where a seam falls);
-``actuator.u_max = 0.3`` = 5 × (c_t/b_t)·V_d, below the design's start-up peak
-(≈ 0.9), so saturation acts; 6 s runs, scan window from 1 s. ``*_ideal`` runs
+on a 2 m plate; the long-scan suite's base rig (:data:`scanvib.suite.SUITE_BASE`):
+1 kHz with the causal hold, ``actuator.u_max = 0.3`` = 5 × (c_t/b_t)·V_d, below the
+design's start-up peak (≈ 0.9), so saturation acts, and 30 s runs scored from 1 s
+(a 6 s window hides the limit cycles that build up under the dead zone). ``*_ideal`` runs
 replace all of ``[sensors]`` by perfect readings, stuck detection off (only
 ``sensors.enabled = false`` would still subtract the calibrated MEMS offsets).
 """
@@ -37,6 +39,7 @@ from scanvib.sim.batch import BatchResult, simulate_many
 from scanvib.sim.metrics import METRIC_NAMES
 from scanvib.sim.simulate import SimulationResult, simulate
 from scanvib.studies.paper import Run
+from scanvib.suite import SUITE_BASE
 from scanvib.version import __version__
 
 __all__ = [
@@ -62,10 +65,9 @@ __all__ = [
 #: Defaults of the experiment, applied on top of the preset (``mems`` for the
 #: ``experiment`` command) and below ``--config``, the named flags and ``--set``.
 EXPERIMENT_DEFAULTS: dict[str, dict[str, Any]] = {
+    **SUITE_BASE,
     "reference": {"speed": 0.06},
-    "surface": {"profile": "random"},
-    "actuator": {"u_max": 0.3},
-    "simulation": {"duration": 6.0, "window_start": 1.0},
+    "surface": {"profile": "random", "length": 2.0},
 }
 #: The config fields the experiment sets itself in every run
 #: (:func:`experiment_runs`): the controller kind (each run is Eq. (17) or

@@ -65,7 +65,7 @@ from scanvib.sim.budget import check_cost, check_run, memory_limit, run_cost
 from scanvib.sim.hybrid import simulate_sampled
 from scanvib.sim.metrics import METRIC_NAMES, compute_metrics, metric_window
 from scanvib.sim.simulate import SimulationResult, simulate
-from scanvib.studies.suite import SUITE_BASE, read_scenario, shipped_folder
+from scanvib.suite import SUITE_BASE, read_scenario, shipped_folder
 
 __all__ = [
     "BYTES_PER_RUN",
@@ -106,7 +106,7 @@ def _scenario_defaults(name: str) -> dict[str, dict[str, Any]]:
     return merged
 
 
-#: Defaults: the long-scan suite's ``rough`` scenario (:mod:`scanvib.studies.suite`): the
+#: Defaults: the long-scan suite's ``rough`` scenario (:mod:`scanvib.suite`): the
 #: ``mems`` preset at 1 kHz, a random plate, |u| ≤ 0.3, 30 s scans scored from 1 s (a 3 s
 #: window hides the limit cycles that build up under the dead zone).
 ROBUSTNESS_DEFAULTS: dict[str, dict[str, Any]] = _scenario_defaults(SCENARIO)

@@ -1,22 +1,37 @@
-"""Design search: α, β and T that minimise vibration under the user's constraints.
+"""Design search on the long-scan suite: the paper's gains or the rig design's weights.
 
-The objective is ``vib_rms`` (m/s², the RMS of x̃̈_s over the scan window).
-The constraints, each optional:
+:func:`tune` searches the values of one controller *family*
+(:data:`scanvib.tuning.spec.FAMILIES`): ``paper``, α (1/s, linear), β (1/s, log)
+and T (s, log) of Eq. (17); or ``rig``, the ``[design]`` weights ref_omega and
+speed_bandwidth (rad/s, log), damping (input·s/m) and centring (input/m) on a
+sign-preserving asinh scale, estimator_time (s, log). The objective J (dB,
+lower is better) is measured on the suite with the rig's sensors and sample
+rate: every candidate on every chosen scenario × seed (× perturbed plant),
+30 s scans scored from 1 s, relative to the velocity-matched passive input,
+with penalties for a scenario louder than passive by more than 1 dB, a limit
+cycle, a speed error over 2 % of V_d and the optional limits; a candidate with a
+diverged run is infeasible (:mod:`scanvib.tuning.suite_objective`).
 
-* ``u_max`` ≤ a limit (input units);
-* ``|speed_error_final|`` ≤ a limit (m/s);
-* the dominant closed-loop pole at least as fast as a rate r (1/s): the
-  largest real part of the linearised loop's poles
-  (:func:`scanvib.analysis.stability.max_real_part`) ≤ −r;
-* robustness: every constraint and the objective are taken as the worst case
-  over the nominal plant and a set of plant perturbations.
+The search is derivative-free and bounded:
 
-The search is a coarse grid (α linear, β and T logarithmic), run through the
-batch kernel, then a local refinement from the best grid point with SciPy's
-COBYLA (derivative-free: the dead zone makes the metrics non-smooth),
-started from the few best grid designs and from the paper's design. Every
-design the search touches is simulated, so the answer is the best design seen
-that meets every constraint as measured, never an extrapolation.
+1. one batch: the start (the base configuration's own values) and ``starts``
+   random candidates in the search box (seeded: the same every time);
+2. Nelder–Mead (SciPy, bounded, on the unit cube of the knobs' scales) from the
+   start and from the best candidate of the batch, each at most ``maxiter``
+   evaluations; each simplex (knobs + 1 candidates, side 0.15 of the box) is
+   run in one batch first;
+3. confirmation (``confirm`` > 0 more seeds): the start and the search's
+   :data:`CONFIRM_TOP` best are judged again on ``seeds + confirm`` seeds, in one
+   batch, and the answer is the best of them there. With few seeds a search
+   finds the candidates that happen to be lucky on those seeds (measured on the
+   rig family: a design at −0.8 dB on ``mode_+20`` over 2 seeds was +1.7 dB
+   median, +6.6 dB worst on 8 others).
+
+Every candidate is simulated, one batch per step
+(:class:`~scanvib.tuning.suite_objective.SuiteObjective`), so the answer is the
+best candidate measured, never worse than the start (on the same seeds). At most
+:func:`max_candidates` candidates are simulated; each costs the runs of
+scenarios × seeds × plants (7 × 4 = 28 runs of 30 s by default, ≈ 1.3 s on 2 cores).
 
 :func:`tune` takes Python values and writes nothing; ``scanvib tune`` parses
 its flags (:mod:`scanvib.cli.parsing`) and writes the design TOML and report.
@@ -24,284 +39,160 @@ its flags (:mod:`scanvib.cli.parsing`) and writes the design TOML and report.
 
 from __future__ import annotations
 
-import itertools
+import dataclasses
 import math
+import time
 import warnings
 from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from scanvib.config.params import PRESETS, Config
-from scanvib.config.sources import apply
-from scanvib.errors import ConfigError, ParameterError
+from scanvib.config.params import Config
+from scanvib.errors import ConfigError
 from scanvib.io.progress import progress_bar
-from scanvib.sim.batch import simulate_many
 from scanvib.sim.budget import check_cost, check_run, run_cost
-from scanvib.sim.metrics import METRIC_NAMES
+from scanvib.suite import load_suite
 from scanvib.tuning.spec import (
-    DEFAULT_BOUNDS,
+    DEFAULT_FAMILY,
+    FAMILIES,
     STUDY_SETS,
-    TUNED,
     Evaluation,
     TuneResult,
     TuneSpec,
     design_toml,
+    from_unit,
+    to_unit,
+)
+from scanvib.tuning.suite_objective import (
+    SuiteObjective,
+    candidate_config,
+    sampled,
+    suite_runs,
 )
 from scanvib.tuning.tune_inputs import (
-    MIN_MAXITER,
     check_limits,
     plant_scenario,
-    search_bounds,
+    search_box,
+    start_values,
 )
 
 __all__ = [
-    "BYTES_PER_DESIGN",
-    "DEFAULT_BOUNDS",
-    "MIN_MAXITER",
-    "SECONDS_PER_POLE",
+    "CONFIRM_TOP",
+    "DEFAULT_FAMILY",
+    "FAMILIES",
+    "SIMPLEX_STEP",
     "STUDY_SETS",
-    "TUNED",
     "Evaluation",
-    "Evaluator",
     "TuneResult",
     "TuneSpec",
     "check_effort",
     "check_limits",
     "design_toml",
+    "family_of",
+    "max_candidates",
     "plant_scenario",
     "search",
+    "study_configs",
     "tune",
     "tune_spec",
 ]
 
-_LOG = {"alpha": False, "beta": True, "T": True}
-_U, _SPEED, _RMS = (METRIC_NAMES.index(k) for k in ("u_max", "speed_error_final", "vib_rms"))
+#: Side of each Nelder–Mead start simplex, as a fraction of the (unit) search box.
+SIMPLEX_STEP = 0.15
+#: Seed of the random starts.
+START_SEED = 0
+#: The search's best candidates judged again on the confirmation seeds (with the start).
+CONFIRM_TOP = 5
 
 
-#: Pessimistic time of one pole computation (:func:`scanvib.analysis.stability.max_real_part`), s.
-SECONDS_PER_POLE = 4e-3
-#: Memory of one design while the coarse grid is simulated: its configuration
-#: on each plant, its batch row and its :class:`Evaluation`, bytes.
-BYTES_PER_DESIGN = 3000.0
+def max_candidates(spec: TuneSpec) -> int:
+    """Most candidates a search simulates: start + starts + 2 refinements of ``maxiter``.
+
+    Examples
+    --------
+    >>> max_candidates(TuneSpec(starts=8, maxiter=40, confirm=0))
+    91
+    """
+    refine = 2 * (spec.maxiter + 1) if spec.maxiter else 0  # +1: a reflected simplex vertex
+    confirm = 1 + CONFIRM_TOP if spec.confirm else 0
+    return 1 + spec.starts + refine + confirm
+
+
+def family_of(base: Config, family: str | None = None) -> str:
+    """``family``, or by default ``rig`` when ``base`` runs the rig controller, else ``paper``.
+
+    Examples
+    --------
+    >>> from scanvib.config.params import PRESETS
+    >>> family_of(PRESETS["mems"]), family_of(PRESETS["mems"].with_values("controller", kind="rig"))
+    ('paper', 'rig')
+    """
+    if family is not None:
+        return family
+    return "rig" if base.controller.kind == "rig" else DEFAULT_FAMILY
+
+
+def study_configs(base: Config, family: str, folder: str | Path | None = None) -> list[Config]:
+    """The configurations a search runs on ``base`` (each scenario, the family's controller).
+
+    For the settings check (:func:`scanvib.config.effect.check_settings`): a
+    setting counts if it takes effect in any of them.
+    """
+    if family not in FAMILIES:
+        return []
+    knobs, start = FAMILIES[family], start_values(base, family)
+    return [
+        candidate_config(s.config, family, knobs, start)
+        for s in load_suite(sampled(base), None if folder is None else str(folder))
+    ]
 
 
 def check_effort(base: Config, spec: TuneSpec) -> None:
     """Refuse a search whose estimated time or memory is over the limits (before any run).
 
-    The search simulates ``coarse³`` grid designs, then up to ``maxiter``
-    designs in each of ``starts + 1`` refinements, each on every plant
-    scenario (:func:`scanvib.sim.budget.run_cost` of the base run), plus a pole
-    computation per configuration when ``pole_rate`` is set.
+    Each run must fit alone (:func:`scanvib.sim.budget.check_run`, naming the
+    field, e.g. ``simulation.duration``); the search runs :func:`max_candidates`
+    candidates, each on every run of :func:`~scanvib.tuning.suite_objective.suite_runs`,
+    plus the passive reference once.
 
     Raises
     ------
     ParameterError
-        Naming ``coarse`` or ``maxiter``, the estimate and the limit.
+        Naming ``maxiter``, ``starts`` and ``seeds``, the estimate and the limit.
     """
-    if 0 < spec.maxiter < MIN_MAXITER:
-        raise ParameterError(
-            f"maxiter = {spec.maxiter} is out of range; allowed: 0 (no refinement) or >= "
-            f"{MIN_MAXITER} (COBYLA needs the number of gains + 2 evaluations)"
-        )
-    plants = 1 + len(spec.scenarios)
-    check_run(base)  # one run alone, named by its field
-    _, run_seconds = run_cost(base)
-    per_design = plants * (run_seconds + (SECONDS_PER_POLE if spec.pole_rate is not None else 0))
-    grid = max(2, spec.coarse) ** 3
-    refined = (spec.starts + 1) * spec.maxiter
-    run_bytes, _ = run_cost(base)
+    runs = suite_runs(base, spec)
+    nbytes = seconds = 0.0
+    for r in runs:
+        check_run(r.config)
+        b, s = run_cost(r.config, trajectory=False)
+        nbytes, seconds = max(nbytes, b), seconds + s
+    n = max_candidates(spec)
     check_cost(
-        f"coarse = {spec.coarse} ({grid} designs on {plants} plant(s))",
-        nbytes=grid * plants * BYTES_PER_DESIGN + run_bytes,
-        seconds=(grid + 1) * per_design,
-        allowed="a smaller coarse, shorter runs or fewer plants in perturb",
+        f"the search ({n} candidates × {len(runs)} runs of {len(spec.scenarios)} scenarios; "
+        f"maxiter {spec.maxiter}, starts {spec.starts}, seeds {spec.seeds})",
+        nbytes=nbytes * len(runs) * (1 + spec.starts),
+        seconds=seconds * (n + 1) * (spec.seeds + spec.confirm) / spec.seeds,
+        allowed="a smaller maxiter or starts, fewer seeds or scenarios, or shorter runs",
     )
-    check_cost(
-        f"maxiter = {spec.maxiter} ({spec.starts + 1} refinements of up to {spec.maxiter} "
-        f"designs on {plants} plant(s), after the {grid} of the coarse grid)",
-        nbytes=(grid + refined) * plants * BYTES_PER_DESIGN + run_bytes,
-        seconds=(grid + 1 + refined) * per_design,
-        allowed="a smaller maxiter, a smaller coarse or shorter runs",
-    )
-
-
-class Evaluator:
-    """Simulates designs on every scenario and keeps every result."""
-
-    def __init__(self, base: Config, spec: TuneSpec) -> None:
-        if base.controller.kind != "paper":
-            raise ConfigError("tune needs controller.kind = paper (a passive run has no gains)")
-        for key, (lo, hi) in spec.bounds.items():
-            if key not in TUNED or not (math.isfinite(lo) and math.isfinite(hi)) or lo >= hi:
-                raise ConfigError(f"search range of {key} = {lo:g}:{hi:g} is invalid")
-            if _LOG[key] and lo <= 0:
-                raise ConfigError(f"search range of {key} must be > 0 (searched on a log scale)")
-        self.base, self.spec = base, spec
-        self.plants = [base] + [apply(base, s) for s in spec.scenarios]
-        self.seen: dict[tuple[float, float, float], Evaluation] = {}
-        self.bar: Any = None  # a progress bar counting designs simulated (``update(n)``)
-        if spec.pole_rate is not None:
-            from scanvib.analysis.stability import max_real_part
-
-            self._pole = max_real_part
-        else:
-            self._pole = None
-
-    def design(self, x: Sequence[float]) -> tuple[float, float, float]:
-        """Unit-cube coordinates → (α, β, T)."""
-        out = []
-        for key, xi in zip(TUNED, np.clip(x, 0.0, 1.0), strict=True):
-            lo, hi = self.spec.bounds[key]
-            out.append(lo * (hi / lo) ** xi if _LOG[key] else lo + (hi - lo) * xi)
-        return tuple(float(v) for v in out)  # type: ignore[return-value]
-
-    def configs(self, design: tuple[float, float, float]) -> list[Config]:
-        """The design on every plant scenario."""
-        values = dict(zip(TUNED, design, strict=True))
-        return [p.with_values("controller", **values) for p in self.plants]
-
-    def evaluate(self, designs: list[tuple[float, float, float]]) -> list[Evaluation]:
-        """Simulate the designs not seen yet (one batch) and return all of them."""
-        new = [d for d in dict.fromkeys(designs) if d not in self.seen]
-        if new:
-            configs = [c for d in new for c in self.configs(d)]
-            batch = simulate_many(configs)
-            k = len(self.plants)
-            for i, d in enumerate(new):
-                rows = batch.metrics[i * k : (i + 1) * k]
-                broke = bool(np.any(np.isfinite(batch.diverged_at[i * k : (i + 1) * k])))
-                self.seen[d] = self._judge(d, rows, broke, configs[i * k : (i + 1) * k])
-            if self.bar is not None:
-                self.bar.update(len(new))
-        return [self.seen[d] for d in designs]
-
-    def _judge(
-        self, d: tuple[float, float, float], rows: np.ndarray, broke: bool, configs: list[Config]
-    ) -> Evaluation:
-        s = self.spec
-        rms = float(np.max(rows[:, _RMS]))
-        u = float(np.max(rows[:, _U]))
-        speed = float(np.max(np.abs(rows[:, _SPEED])))
-        pole = max(self._pole(c) for c in configs) if self._pole else math.nan
-        margins = []  # relative slack of each constraint, > 0 inside
-        if s.u_max is not None:
-            margins.append(1.0 - u / s.u_max)
-        if s.speed_error is not None:
-            margins.append(1.0 - speed / s.speed_error)
-        if s.pole_rate is not None:
-            margins.append(-(pole + s.pole_rate) / s.pole_rate)
-        if broke or not math.isfinite(rms) or not all(math.isfinite(m) for m in margins):
-            margins = [-1e3] * max(1, len(margins))
-        violation = sum(max(0.0, -m) for m in margins)
-        return Evaluation(d, rms, u, speed, pole, violation, tuple(margins))
-
-    def best(self) -> Evaluation:
-        """Lowest worst-case vib_rms among feasible designs, else the least violating."""
-        return min(self.seen.values(), key=lambda e: (e.violation, e.vib_rms))
-
-
-def search(base: Config, spec: TuneSpec, progress: bool | None = None) -> TuneResult:
-    """Search α, β and T for a checked :class:`TuneSpec` (see :func:`tune`).
-
-    Parameters
-    ----------
-    base : Config
-        Everything but the tuned gains (plant, reference, time grid, window).
-    spec : TuneSpec
-        Constraints, perturbations, search box and effort (:func:`tune_spec`).
-    progress : bool or None
-        A bar of the designs simulated, on standard error
-        (:func:`scanvib.io.progress.progress_bar`; ``None``: on a terminal only).
-
-    Returns
-    -------
-    TuneResult
-        Best feasible design (``best.feasible`` is False only if no design
-        seen meets the constraints).
-    """
-    ev = Evaluator(base, spec)
-    check_effort(base, spec)
-    expected = 1 + max(2, spec.coarse) ** 3 + (spec.starts + 1) * spec.maxiter
-    with progress_bar(expected, "tune", progress, unit="design") as bar:
-        ev.bar = bar
-        return _search(ev, spec)
-
-
-def _search(ev: Evaluator, spec: TuneSpec) -> TuneResult:
-    """The coarse grid, then COBYLA from its best designs (the body of :func:`search`)."""
-    from scipy.optimize import minimize
-
-    base = ev.base
-    c = PRESETS["paper"].controller
-    paper = ev.evaluate([(c.alpha, c.beta, c.T)])[0]
-    axis = np.linspace(0.0, 1.0, max(2, spec.coarse))
-    grid = [ev.design(x) for x in itertools.product(axis, repeat=3)]
-    ev.evaluate(grid)
-    n_coarse = len(ev.seen)
-
-    def run(x: np.ndarray) -> Evaluation:
-        return ev.evaluate([ev.design(x)])[0]
-
-    def objective(x: np.ndarray) -> float:
-        e = run(x)
-        return math.log(e.vib_rms) if math.isfinite(e.vib_rms) and e.vib_rms > 0 else 1e3
-
-    def margins(x: np.ndarray) -> list[float]:
-        return list(run(x).margins) or [0.0]
-
-    # Refine from the best few grid designs (and the paper's, when inside the box).
-    on_grid = set(grid)
-    ranked = sorted(ev.seen.values(), key=lambda e: (e.violation, e.vib_rms))
-    starts = [e.design for e in ranked if e.design in on_grid][: spec.starts]
-    if _inside(spec.bounds, paper.design):
-        starts.append(paper.design)
-    messages = []
-    for design in dict.fromkeys(starts) if spec.maxiter > 0 else ():
-        x0 = [_unit(spec.bounds[k], v, _LOG[k]) for k, v in zip(TUNED, design, strict=True)]
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            opt = minimize(
-                objective, np.array(x0), method="COBYLA",
-                constraints=[{"type": "ineq", "fun": margins}], bounds=[(0.0, 1.0)] * 3,
-                options={"maxiter": spec.maxiter, "rhobeg": 0.5 / max(2, spec.coarse - 1)},
-            )  # fmt: skip
-        messages.append(str(opt.message))
-        # SciPy's own notes (none are expected with maxiter >= MIN_MAXITER) go into
-        # the report's optimizer message, not to the terminal.
-        messages += [f"COBYLA note: {w.message}" for w in caught]
-    message = "; ".join(dict.fromkeys(messages)) or "no refinement"
-    best = ev.best()
-    values = dict(zip(TUNED, best.design, strict=True))
-    return TuneResult(
-        best, paper, base.with_values("controller", **values), len(ev.seen), n_coarse, message,
-        spec,
-    )  # fmt: skip
-
-
-def _inside(bounds: dict[str, tuple[float, float]], design: tuple[float, ...]) -> bool:
-    return all(
-        lo <= v <= hi for (lo, hi), v in zip((bounds[k] for k in TUNED), design, strict=True)
-    )
-
-
-def _unit(bounds: tuple[float, float], value: float, log: bool) -> float:
-    lo, hi = bounds
-    if log:
-        return math.log(value / lo) / math.log(hi / lo)
-    return (value - lo) / (hi - lo)
 
 
 def tune_spec(
     base: Config,
     *,
+    family: str = DEFAULT_FAMILY,
+    scenarios: Sequence[str] | None = None,
+    folder: str | Path | None = None,
+    seeds: int = 4,
     u_max: float | None = None,
     speed_error: float | None = None,
     pole_rate: float | None = None,
     perturb: Sequence[Mapping[str, Any]] = (),
     ranges: Mapping[str, tuple[float, float] | None] | None = None,
-    coarse: int = 5,
-    maxiter: int = 60,
+    starts: int = 8,
+    maxiter: int = 40,
+    confirm: int = 8,
 ) -> TuneSpec:
     """Check every input of :func:`tune` and the search's effort; nothing is simulated.
 
@@ -310,77 +201,191 @@ def tune_spec(
     Raises
     ------
     ConfigError, ParameterError
-        Naming the argument or field (``u_max``, ``ranges['controller.beta']``,
-        ``plant.ks_ms``, ``coarse``, ...).
+        Naming the argument or field (``u_max``, ``family``,
+        ``ranges['controller.beta']``, ``plant.ks_ms``, ``maxiter``, ...).
 
     Examples
     --------
-    >>> spec = tune_spec(PRESETS["paper"], u_max=0.6, ranges={"controller.beta": (50, 300)})
-    >>> spec.bounds["beta"], spec.coarse
-    ((50.0, 300.0), 5)
+    >>> from scanvib.suite import suite_base
+    >>> spec = tune_spec(suite_base(), ranges={"controller.beta": (50, 300)})
+    >>> spec.knobs[1].lo, spec.knobs[1].hi, spec.scenarios[:2], spec.seeds
+    (50.0, 300.0, ('flat', 'rough'), 4)
     """
-    check_limits(u_max=u_max, speed_error=speed_error, pole_rate=pole_rate, coarse=coarse,
-                 maxiter=maxiter)  # fmt: skip
-    bounds = search_bounds(ranges)
+    check_limits(u_max=u_max, speed_error=speed_error, pole_rate=pole_rate, seeds=seeds,
+                 starts=starts, maxiter=maxiter, family=family, confirm=confirm)  # fmt: skip
+    if isinstance(scenarios, str):
+        raise ConfigError(f"scenarios = {scenarios!r} is invalid; allowed: a list of names")
+    start = start_values(base, family)
+    knobs = search_box(family, ranges, start)
     if isinstance(perturb, Mapping | str):
         raise ConfigError(
             f"perturb = {perturb!r} is invalid; allowed: a sequence of plant perturbations "
             "(mappings)"
         )
-    scenarios = tuple(plant_scenario(base, p, i) for i, p in enumerate(perturb))
-    spec = TuneSpec(u_max, speed_error, pole_rate, scenarios, bounds, coarse, maxiter)
-    Evaluator(base, spec)  # checks the base and the ranges before the long part
+    plants = tuple(plant_scenario(base, p, i) for i, p in enumerate(perturb))
+    where = None if folder is None else str(folder)
+    chosen = tuple(s.name for s in load_suite(sampled(base), where, scenarios))
+    spec = TuneSpec(family, knobs, start, chosen, seeds, plants, u_max, speed_error, pole_rate,
+                    starts, maxiter, where, confirm)  # fmt: skip
+    candidate_config(base, family, knobs, start)  # the family runs on this base
     check_effort(base, spec)
     return spec
+
+
+def _unit(spec: TuneSpec, values: Sequence[float]) -> np.ndarray:
+    return np.array([to_unit(v, k.lo, k.hi, k.scale) for k, v in zip(spec.knobs, values,
+                                                                      strict=True)])  # fmt: skip
+
+
+def _values(spec: TuneSpec, x: Sequence[float]) -> tuple[float, ...]:
+    return tuple(from_unit(xi, k.lo, k.hi, k.scale) for k, xi in zip(spec.knobs, x, strict=True))
+
+
+def _simplex(x0: np.ndarray) -> np.ndarray:
+    """x0 and x0 + SIMPLEX_STEP along each axis (reflected back inside the unit cube)."""
+    rows = [x0.copy()]
+    for i in range(x0.size):
+        x = x0.copy()
+        x[i] = x[i] + SIMPLEX_STEP if x[i] + SIMPLEX_STEP <= 1.0 else x[i] - SIMPLEX_STEP
+        rows.append(x)
+    return np.array(rows)
+
+
+def search(base: Config, spec: TuneSpec, progress: bool | None = None) -> TuneResult:
+    """Run the search of a checked :class:`TuneSpec` (see :func:`tune`).
+
+    Parameters
+    ----------
+    base : Config
+        The rig (the suite's base configuration, with the user's settings).
+    spec : TuneSpec
+        From :func:`tune_spec`.
+    progress : bool or None
+        A bar of the candidates simulated, on standard error
+        (:func:`scanvib.io.progress.progress_bar`; ``None``: on a terminal only).
+
+    Returns
+    -------
+    TuneResult
+        The lowest objective (after the confirmation); ``best.feasible`` is False
+        only if every candidate had a failed run.
+    """
+    started = time.perf_counter()
+    with progress_bar(max_candidates(spec), "tune", progress, unit="candidate") as bar:
+        ev = SuiteObjective(base, spec, on_batch=bar.update)
+        message = _search(ev, spec)
+        best, start = ev.best(), ev.seen[spec.start]
+        confirmed: tuple[Evaluation, ...] = ()
+        if spec.confirm:
+            wide = dataclasses.replace(spec, seeds=spec.seeds + spec.confirm)
+            cv = SuiteObjective(base, wide, on_batch=bar.update)
+            top = sorted(ev.order, key=lambda e: e.objective)[:CONFIRM_TOP]
+            cv.evaluate([spec.start, *(e.values for e in top)])
+            best, start, confirmed = cv.best(), cv.seen[spec.start], tuple(cv.order)
+    config = candidate_config(sampled(base), spec.family, spec.knobs, best.values)
+    return TuneResult(best, start, config, len(ev.seen), time.perf_counter() - started,
+                      message, spec, tuple(ev.order), confirmed)  # fmt: skip
+
+
+def _search(ev: SuiteObjective, spec: TuneSpec) -> str:
+    """The first batch, then Nelder–Mead from the start and the batch's best; the message."""
+    from scipy.optimize import minimize
+
+    rng = np.random.default_rng(START_SEED)
+    dim = len(spec.knobs)
+    first = [spec.start] + [_values(spec, x) for x in rng.random((spec.starts, dim))]
+    batch = ev.evaluate(first)
+    if spec.maxiter == 0:
+        return "no refinement"
+    best_of_batch = min(batch, key=lambda e: e.objective)
+    origins = list(dict.fromkeys([spec.start, best_of_batch.values]))
+
+    def objective(x: np.ndarray) -> float:
+        j = ev.evaluate([_values(spec, x)])[0].objective
+        return j if math.isfinite(j) else 1e6
+
+    messages = []
+    for values in origins:
+        simplex = _simplex(_unit(spec, values))
+        ev.evaluate([_values(spec, x) for x in simplex])  # one batch
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            opt = minimize(
+                objective, simplex[0], method="Nelder-Mead", bounds=[(0.0, 1.0)] * dim,
+                options={"maxfev": spec.maxiter, "initial_simplex": simplex,
+                         "xatol": 1e-3, "fatol": 0.01},
+            )  # fmt: skip
+        messages.append(str(opt.message))
+        messages += [f"Nelder-Mead note: {w.message}" for w in caught]
+    return "; ".join(dict.fromkeys(messages))
 
 
 def tune(
     base: Config,
     *,
+    family: str = DEFAULT_FAMILY,
+    scenarios: Sequence[str] | None = None,
+    folder: str | Path | None = None,
+    seeds: int = 4,
     u_max: float | None = None,
     speed_error: float | None = None,
     pole_rate: float | None = None,
     perturb: Sequence[Mapping[str, Any]] = (),
     ranges: Mapping[str, tuple[float, float] | None] | None = None,
-    coarse: int = 5,
-    maxiter: int = 60,
+    starts: int = 8,
+    maxiter: int = 40,
+    confirm: int = 8,
     progress: bool | None = None,
 ) -> TuneResult:
-    """Search α, β and T for the least vibration under constraints; writes nothing.
+    """Search a controller family's values for the lowest suite objective; writes nothing.
 
     Every input is checked, and the effort estimated, before any run
-    (:func:`tune_spec`); then the coarse grid and the COBYLA refinements run
-    (:func:`search`; see the module docstring).
+    (:func:`tune_spec`); then the search of the module docstring runs (:func:`search`).
 
     Parameters
     ----------
     base : Config
-        Everything but the tuned gains (plant, reference, time grid, scan
-        window); ``controller.kind`` must be ``"paper"``.
+        The rig: typically :func:`scanvib.suite.suite_base` of the user's
+        configuration (mems sensors, 1 kHz, |u| ≤ 0.3, 30 s from 1 s); a
+        continuous base is sampled at 1 kHz. Its own values of the family's
+        knobs are the start.
+    family : {'paper', 'rig'}
+        α, β, T of Eq. (17), or the ``[design]`` weights of the rig controller.
+    scenarios : sequence of str, optional
+        Suite scenarios to measure on (default: every one, with ``folder``'s).
+    folder : str or Path, optional
+        A folder of the user's scenario files (:mod:`scanvib.suite`).
+    seeds : int
+        Seeds per scenario (1 to 50).
     u_max : float, optional
-        Limit on the worst-case ``u_max`` metric, in input units.
+        Limit on the largest ``u_max`` metric of any run, in input units (a penalty).
     speed_error : float, optional
-        Limit on the worst-case ``|speed_error_final|``, in m/s.
+        Limit on ``speed_error_rms``, in m/s (default: 2 % of each scenario's V_d).
     pole_rate : float, optional
-        The dominant closed-loop pole must have a real part ≤ −``pole_rate`` (1/s).
+        The design model's slowest closed-loop pole must have a real part ≤
+        −``pole_rate`` (1/s; a penalty).
     perturb : sequence of mapping
-        Perturbed plants judged with the nominal one (worst case), each as
-        :func:`plant_scenario` takes it, e.g. ``[{"plant.ks_ms": 2000.0}]``.
+        Perturbed plants, each as :func:`plant_scenario` takes it, e.g.
+        ``[{"plant.ks_ms": 2000.0}]``: every scenario also runs on each (worst case).
     ranges : mapping, optional
-        Search box per gain, ``{"controller.alpha": (lo, hi), ...}``
-        (1/s, 1/s, s); default :data:`DEFAULT_BOUNDS`. β and T are searched
-        on a log scale, so their ranges must be > 0.
-    coarse : int
-        Grid points per gain of the coarse sweep (≥ 2).
+        Search box per knob, ``{"controller.beta": (lo, hi)}`` or
+        ``{"design.damping": (lo, hi)}``; default
+        :data:`~scanvib.tuning.spec.FAMILIES`' ranges, widened to hold the start.
+    starts : int
+        Random candidates in the first batch (0 to 1000).
     maxiter : int
-        Most COBYLA iterations per refinement (0: none, else ≥ :data:`MIN_MAXITER`).
+        Most evaluations of each Nelder–Mead refinement (0: none, else ≥ knobs + 2).
+    confirm : int
+        Seeds beyond ``seeds`` on which the start and the search's best
+        :data:`CONFIRM_TOP` candidates are judged again; the answer is the best
+        of them there (0 to 50; 0: the search's best as it is).
     progress : bool or None
-        A bar of the designs simulated, on standard error (``None``: on a terminal only).
+        A bar of the candidates simulated, on standard error (``None``: on a terminal only).
 
     Returns
     -------
     TuneResult
-        ``best.feasible`` is False when no design seen meets the constraints.
+        The chosen candidate, the start judged the same way and every candidate.
 
     Raises
     ------
@@ -390,16 +395,17 @@ def tune(
 
     Examples
     --------
-    >>> base = PRESETS["paper"].with_values("simulation", duration=0.5, dt=1e-3,
-    ...                                     window_start=0.2)
-    >>> result = tune(base, u_max=2.0, coarse=2, maxiter=0)
-    >>> result.evaluations, result.best.feasible
-    (9, True)
+    >>> from scanvib.suite import suite_base
+    >>> base = suite_base().with_values("simulation", duration=1.0, window_start=0.5)
+    >>> result = tune(base, scenarios=["flat"], seeds=1, starts=1, maxiter=0, confirm=0)
+    >>> result.evaluations, result.best.objective <= result.start.objective
+    (2, True)
     >>> tune(base, u_max=-1)
     Traceback (most recent call last):
     ...
     scanvib.errors.ParameterError: u_max = -1 is out of range; allowed: a number > 0
     """
-    spec = tune_spec(base, u_max=u_max, speed_error=speed_error, pole_rate=pole_rate,
-                     perturb=perturb, ranges=ranges, coarse=coarse, maxiter=maxiter)  # fmt: skip
+    spec = tune_spec(base, family=family, scenarios=scenarios, folder=folder, seeds=seeds,
+                     u_max=u_max, speed_error=speed_error, pole_rate=pole_rate, perturb=perturb,
+                     ranges=ranges, starts=starts, maxiter=maxiter, confirm=confirm)  # fmt: skip
     return search(base, spec, progress)

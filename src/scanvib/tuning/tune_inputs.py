@@ -1,15 +1,14 @@
 """The checks of a design search's inputs (:func:`scanvib.tuning.tune.tune_spec`).
 
-Each names the argument or field at fault (``u_max``, ``coarse``,
-``perturb[0]``, ``ranges['controller.beta']``, ``plant.ks_ms``);
-:mod:`scanvib.tuning.tune` re-exports :func:`check_limits`,
-:func:`plant_scenario` and :data:`MIN_MAXITER`.
+Each names the argument or field at fault (``u_max``, ``seeds``, ``family``,
+``perturb[0]``, ``ranges['design.damping']``, ``plant.ks_ms``);
+:mod:`scanvib.tuning.tune` re-exports :func:`check_limits` and :func:`plant_scenario`.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from numbers import Real
 from typing import Any
 
@@ -17,14 +16,21 @@ from scanvib.config.params import Config
 from scanvib.config.runs import normalize
 from scanvib.config.sources import apply, split_key
 from scanvib.errors import ConfigError, ParameterError
-from scanvib.tuning.spec import DEFAULT_BOUNDS, STUDY_SETS, TUNED
+from scanvib.tuning.spec import FAMILIES, Knob
 
-__all__ = ["MIN_MAXITER", "check_limits", "plant_scenario", "search_bounds"]
+__all__ = [
+    "MAX_SEEDS",
+    "MAX_STARTS",
+    "check_family",
+    "check_limits",
+    "min_maxiter",
+    "plant_scenario",
+    "search_box",
+    "start_values",
+]
 
-#: Fewest COBYLA iterations of a refinement: the number of tuned gains + 2
-#: (SciPy raises a smaller ``maxiter`` to this, with a warning, so it could not
-#: take effect).
-MIN_MAXITER = len(TUNED) + 2
+#: Most seeds per scenario, and most random starts.
+MAX_SEEDS, MAX_STARTS = 50, 1000
 
 
 def _limit(name: str, value: Any) -> None:
@@ -36,15 +42,47 @@ def _limit(name: str, value: Any) -> None:
         raise ParameterError(f"{name} = {value!r} is out of range; allowed: a number > 0")
 
 
+def _count(name: str, value: Any, lo: int, hi: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ParameterError(f"{name} = {value!r} is invalid; allowed: an integer {lo} to {hi}")
+    if not lo <= value <= hi:
+        raise ParameterError(f"{name} = {value} is out of range; allowed: {lo} to {hi}")
+
+
+def check_family(family: Any) -> str:
+    """``family`` if it is one of :data:`~scanvib.tuning.spec.FAMILIES`.
+
+    Examples
+    --------
+    >>> check_family("rig")
+    'rig'
+    >>> check_family("pid")
+    Traceback (most recent call last):
+    ...
+    scanvib.errors.ParameterError: family = 'pid' is invalid; allowed: paper, rig
+    """
+    if family not in FAMILIES:
+        raise ParameterError(f"family = {family!r} is invalid; allowed: {', '.join(FAMILIES)}")
+    return str(family)
+
+
+def min_maxiter(family: str) -> int:
+    """Fewest Nelder–Mead evaluations of a refinement: its simplex (knobs + 1) and one step."""
+    return len(FAMILIES[family]) + 2
+
+
 def check_limits(
     *,
     u_max: float | None = None,
     speed_error: float | None = None,
     pole_rate: float | None = None,
-    coarse: int = 5,
-    maxiter: int = 60,
+    seeds: int = 4,
+    starts: int = 8,
+    maxiter: int = 40,
+    family: str = "paper",
+    confirm: int = 0,
 ) -> None:
-    """Refuse a limit that is not a number > 0, a coarse grid below 2 or a bad maxiter.
+    """Refuse a limit that is not a number > 0, or a bad seeds, starts, confirm or maxiter.
 
     Raises
     ------
@@ -53,24 +91,25 @@ def check_limits(
 
     Examples
     --------
-    >>> check_limits(u_max=0.6, coarse=3)
-    >>> check_limits(u_max=-1.0)
+    >>> check_limits(u_max=0.3, seeds=3)
+    >>> check_limits(seeds=0)
     Traceback (most recent call last):
     ...
-    scanvib.errors.ParameterError: u_max = -1.0 is out of range; allowed: a number > 0
+    scanvib.errors.ParameterError: seeds = 0 is out of range; allowed: 1 to 50
     """
+    check_family(family)
     for name, limit in (("u_max", u_max), ("speed_error", speed_error), ("pole_rate", pole_rate)):
         _limit(name, limit)
-    if isinstance(coarse, bool) or not isinstance(coarse, int):
-        raise ParameterError(f"coarse = {coarse!r} is invalid; allowed: an integer >= 2")
-    if coarse < 2:
-        raise ParameterError(f"coarse = {coarse} is out of range; allowed: >= 2 grid points a gain")
+    _count("seeds", seeds, 1, MAX_SEEDS)
+    _count("starts", starts, 0, MAX_STARTS)
+    _count("confirm", confirm, 0, MAX_SEEDS)
+    low = min_maxiter(family)
     if isinstance(maxiter, bool) or not isinstance(maxiter, int):
         raise ParameterError(f"maxiter = {maxiter!r} is invalid; allowed: an integer")
-    if not (maxiter == 0 or maxiter >= MIN_MAXITER):
+    if not (maxiter == 0 or maxiter >= low):
         raise ParameterError(
-            f"maxiter = {maxiter} is out of range; allowed: 0 (no refinement) or >= "
-            f"{MIN_MAXITER} (COBYLA needs the number of gains + 2 evaluations)"
+            f"maxiter = {maxiter} is out of range; allowed: 0 (no refinement) or >= {low} "
+            f"(the Nelder-Mead simplex of the {family} family's {low - 2} values, and a step)"
         )
 
 
@@ -123,26 +162,54 @@ def plant_scenario(
     return out
 
 
-def search_bounds(ranges: Mapping[str, Any] | None) -> dict[str, tuple[float, float]]:
-    """The search box: :data:`~scanvib.tuning.spec.DEFAULT_BOUNDS` with ``ranges`` applied.
+def start_values(base: Config, family: str) -> tuple[float, ...]:
+    """The base configuration's own values of the family's knobs (the search's start).
+
+    Examples
+    --------
+    >>> from scanvib.config.params import PRESETS
+    >>> start_values(PRESETS["mems"], "paper")
+    (60.0, 160.0, 0.1)
+    """
+    out = []
+    for knob in FAMILIES[family]:
+        section, key = split_key(knob.key)
+        out.append(float(getattr(getattr(base, section), key)))
+    return tuple(out)
+
+
+def search_box(
+    family: str, ranges: Mapping[str, Any] | None, start: Sequence[float]
+) -> tuple[Knob, ...]:
+    """The family's knobs with ``ranges`` applied; a default range grows to hold the start.
 
     Raises
     ------
     ConfigError
-        For a key other than ``controller.alpha``, ``controller.beta`` or
-        ``controller.T``, or a range that is not two numbers.
+        For a key that is not one of the family's knobs, a range that is not two
+        finite numbers lo < hi, a log-scale range not > 0, or a start outside a
+        range the user gave.
 
     Examples
     --------
-    >>> search_bounds({"controller.beta": (50, 300)})["beta"]
-    (50.0, 300.0)
+    >>> box = search_box("paper", {"controller.beta": (50, 300)}, (60.0, 160.0, 0.1))
+    >>> box[1].lo, box[1].hi, box[1].scale
+    (50.0, 300.0, 'log')
     """
-    bounds = dict(DEFAULT_BOUNDS)
-    allowed = ", ".join(f"controller.{k}" for k in TUNED)
-    for key, span in (ranges or {}).items():
-        if key not in STUDY_SETS:
-            raise ConfigError(f"ranges key {key!r} is invalid; allowed: {allowed}")
+    knobs = {k.key: k for k in FAMILIES[family]}
+    given = dict(ranges or {})
+    allowed = ", ".join(knobs)
+    for key in given:
+        if key not in knobs:
+            raise ConfigError(
+                f"ranges key {key!r} is invalid for family {family}; allowed: {allowed}"
+            )
+    out = []
+    for knob, value in zip(FAMILIES[family], start, strict=True):
+        span = given.get(knob.key)
         if span is None:
+            lo, hi = min(knob.lo, value), max(knob.hi, value)
+            out.append(knob._replace(lo=lo, hi=hi))
             continue
         try:
             lo, hi = span
@@ -150,7 +217,22 @@ def search_bounds(ranges: Mapping[str, Any] | None) -> dict[str, tuple[float, fl
                 raise TypeError
         except (TypeError, ValueError):
             raise ConfigError(
-                f"ranges[{key!r}] = {span!r} is invalid; allowed: (lo, hi), two numbers"
+                f"ranges[{knob.key!r}] = {span!r} is invalid; allowed: (lo, hi), two numbers"
             ) from None
-        bounds[key.removeprefix("controller.")] = (float(lo), float(hi))
-    return bounds
+        lo, hi = float(lo), float(hi)
+        if not (math.isfinite(lo) and math.isfinite(hi)) or lo >= hi:
+            raise ConfigError(
+                f"ranges[{knob.key!r}] = {lo:g}:{hi:g} is invalid; allowed: finite lo < hi"
+            )
+        if knob.scale == "log" and lo <= 0:
+            raise ConfigError(
+                f"ranges[{knob.key!r}] = {lo:g}:{hi:g} is out of range; allowed: lo > 0 "
+                "(searched on a log scale)"
+            )
+        if not lo <= value <= hi:
+            raise ConfigError(
+                f"ranges[{knob.key!r}] = {lo:g}:{hi:g} does not hold the start "
+                f"{knob.key} = {value:g}; allowed: a range around it (or set {knob.key})"
+            )
+        out.append(knob._replace(lo=lo, hi=hi))
+    return tuple(out)

@@ -10,7 +10,7 @@ run under the input held since t_{k−1}, and u[k] is applied from t_k on
 (:mod:`scanvib.sim.rig_loop`). ``delay = true`` would hold u[k−1] one more sample.
 
 The shipped scenarios are the ``*.toml`` files of the package
-``scanvib.studies.scenarios`` (:func:`shipped_folder`); ``scanvib compare --list``
+``scanvib.suite.scenarios`` (:func:`shipped_folder`); ``scanvib compare --list``
 lists them. A user adds their own with ``--scenarios DIR``: every ``*.toml`` in
 ``DIR``. A user file whose name is that of a shipped scenario is refused (a
 name always means the same scenario); so is any malformed file, before any run.
@@ -140,7 +140,7 @@ def suite_base(config: Config | None = None) -> Config:
 
 def shipped_folder() -> Path:
     """The folder of the shipped scenario files."""
-    return Path(str(resources.files("scanvib.studies.scenarios")))
+    return Path(str(resources.files("scanvib.suite.scenarios")))
 
 
 def raster_tail(config: Config) -> float:

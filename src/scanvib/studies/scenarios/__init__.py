@@ -1,1 +1,0 @@
-"""The shipped scenario files of the long-scan suite (:mod:`scanvib.studies.suite`)."""

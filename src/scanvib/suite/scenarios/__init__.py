@@ -1,0 +1,1 @@
+"""The shipped scenario files of the long-scan suite (:mod:`scanvib.suite`)."""
