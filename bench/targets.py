@@ -10,7 +10,7 @@ designed by its own rule on the scenario's nominal model, exactly as
    passive (dB) and against the best other method;
 2. limit cycles (any seed), speed ripple (median RMS of ẋ_t − v_td over the scan
    window, in % of V_d), the largest |u| against the limit, and the finish time
-   (seed 0) against the paper design's;
+   (median; the metric ``finish_time``) against the paper design's;
 3. robustness: ``--draws`` (default 1000) draws of ±30 % plant mismatch with new
    sensor seeds on the rough-plate scan, the controller designed on the nominal
    plant (:func:`scanvib.studies.robustness.run_robustness`);
@@ -47,7 +47,7 @@ from scanvib.io.files import provenance, write_json, write_text
 from scanvib.sim.batch import simulate_many
 from scanvib.sim.metrics import compute_metrics
 from scanvib.sim.simulate import simulate
-from scanvib.studies.compare import METHODS, build_cell, run_cell
+from scanvib.studies.compare import METHODS, build_cell
 from scanvib.studies.robustness import run_robustness
 from scanvib.suite import Scenario, load_suite, suite_base
 from scanvib.tuning.design import design_config
@@ -81,17 +81,16 @@ def suite_table(scenarios: list[Scenario], seeds: int, methods: list[str]) -> di
         entry = {}
         for m, runs in rows.items():
             ok = [r for r in runs if r is not None]
+            done = [r["finish_time"] for r in ok if r["finish_time"] is not None]
             entry[m] = {
                 "failed": len(runs) - len(ok),
+                # median over the seeds that finished; None if one did not
+                "finish_time": float(np.median(done)) if len(done) == len(runs) else None,
                 "vib_rms": float(np.median([r["vib_rms"] for r in ok])) if ok else math.nan,
                 "limit_cycles": int(sum(bool(r["limit_cycle"]) for r in ok)),
                 "speed_error_rms": float(np.median([r["speed_error_rms"] for r in ok])),
                 "u_max": float(max(r["u_max"] for r in ok)),
             }
-        for m in ("rig", "paper"):
-            if m in methods:
-                outcome = run_cell(build_cell(sc, m))
-                entry[m]["finish_time"] = outcome.metrics["finish_time"]
         entry["_speed"] = sc.config.reference.speed
         entry["_u_limit"] = sc.config.actuator.u_max
         table[sc.name] = entry

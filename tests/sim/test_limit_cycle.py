@@ -66,8 +66,8 @@ def detect(e: np.ndarray) -> tuple[np.ndarray, CycleStats]:
 
 
 def test_metric_names_keep_the_first_ten_in_order() -> None:
-    assert METRIC_NAMES[10:] == ("limit_cycle", "limit_cycle_freq", "limit_cycle_amp")
-    assert N_METRICS == 13
+    assert METRIC_NAMES[10:13] == ("limit_cycle", "limit_cycle_freq", "limit_cycle_amp")
+    assert METRIC_NAMES[13:] == ("finish_time",) and N_METRICS == 14
 
 
 def test_a_sustained_noisy_sine_is_detected_with_its_frequency_and_amplitude() -> None:

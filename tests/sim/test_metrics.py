@@ -307,3 +307,28 @@ def test_adding_without_reserving_gives_nan_not_a_buffer_overrun(paper: Config) 
     metrics_finish(acc, win, hull, out)
     assert hull_sizes(acc)[0] <= HULL_CAPACITY
     assert math.isnan(out[PTP])
+
+
+def test_finish_time_is_the_first_sample_past_the_line_or_at_rest_for_good() -> None:
+    # An independent NumPy reading of the definition, on a step and on a raster job.
+    from scanvib.config.params import PRESETS
+    from scanvib.sim.simulate import simulate
+
+    step = PRESETS["mems"].with_values("simulation", duration=4.0, window_start=1.0)
+    result = simulate(step)
+    t, x = result.t, result["drive_pos"]
+    distance = step.reference.speed * t[-1] / 2.0
+    expected = t[np.flatnonzero(x >= distance)[0]]
+    assert compute_metrics(result)["finish_time"] == expected
+    raster = PRESETS["mems"].with_values("scan", pattern="raster", line_length=0.01, lines=2)
+    raster = raster.with_values("simulation", duration=4.0, window_start=0.5)
+    result = simulate(raster)
+    moving = np.flatnonzero(np.abs(result["drive_vel"]) > 0.02 * raster.reference.speed)
+    got = compute_metrics(result)["finish_time"]
+    if moving[-1] + 1 < result.t.size:
+        assert got == result.t[moving[-1] + 1]
+    else:
+        assert got is None
+    # A run too short to cover its line has not finished.
+    short = simulate(step.with_values("simulation", duration=0.3, window_start=0.1))
+    assert compute_metrics(short)["finish_time"] is None

@@ -10,7 +10,19 @@ from scanvib.cli import rig, runs, studies
 from scanvib.cli.common import Parser, add_parameter_flags
 from scanvib.version import __version__
 
-__all__ = ["build_parser"]
+__all__ = ["add_scenario_flags", "build_parser"]
+
+
+def add_scenario_flags(p: argparse.ArgumentParser, verb: str) -> None:
+    """``--scenario NAME`` (repeatable) and ``--scenarios DIR``: which of the long-scan suite."""
+    p.add_argument(
+        "--scenario", dest="scenarios", action="append", metavar="NAME",
+        help=f"{verb} this scenario only (repeatable; default: all)",
+    )  # fmt: skip
+    p.add_argument(
+        "--scenarios", dest="scenario_dir", metavar="DIR",
+        help="also the scenario files DIR/*.toml (format: scanvib.suite)",
+    )  # fmt: skip
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -90,14 +102,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="tune alpha, beta, T (paper) or the [design] weights (rig); default: rig if "
         "controller.kind = rig, else paper",
     )  # fmt: skip
-    p.add_argument(
-        "--scenario", dest="scenarios", action="append", metavar="NAME",
-        help="measure on this scenario only (repeatable; default: all)",
-    )  # fmt: skip
-    p.add_argument(
-        "--scenarios", dest="scenario_dir", metavar="DIR",
-        help="also the scenario files DIR/*.toml (format: scanvib.suite)",
-    )  # fmt: skip
+    add_scenario_flags(p, "measure on")
     p.add_argument(
         "--seeds", type=int, default=4, metavar="N", help="seeds per scenario (default 4)"
     )
@@ -168,14 +173,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", help="output folder (required unless --list)")
     p.add_argument("--list", action="store_true",
                    help="print the scenarios (name, duration, description) and exit")  # fmt: skip
-    p.add_argument(
-        "--scenario", dest="scenarios", action="append", metavar="NAME",
-        help="run only this scenario (repeatable; default: all)",
-    )  # fmt: skip
-    p.add_argument(
-        "--scenarios", dest="scenario_dir", metavar="DIR",
-        help="also the scenario files DIR/*.toml (format: scanvib.suite)",
-    )  # fmt: skip
+    add_scenario_flags(p, "run")
     p.add_argument(
         "--method", dest="methods", action="append", metavar="NAME",
         help="run only this method (repeatable; default: all)",

@@ -194,7 +194,7 @@ def simulate_many(
     >>> base = PRESETS["paper"].with_values("simulation", duration=1.5, window_start=1.0)
     >>> batch = simulate_many((base, {"controller.beta": [80.0, 160.0, 320.0]}), parallel=False)
     >>> len(batch), batch.metrics.shape, bool(batch.failed.any())
-    (3, (3, 13), False)
+    (3, (3, 14), False)
     """
     configs = _as_configs(runs)
     n = len(configs)

@@ -176,7 +176,8 @@ def hybrid_case(
 def case_window(config: Config, case: HybridCase) -> MetricWindow:
     """The scan window of the metrics of ``case``: from ``window_start`` to n·h."""
     t_end = case.run.n * case.design.h
-    return metric_window(config.simulation.window_start, t_end, config.reference.speed)
+    raster = config.scan.pattern == "raster"
+    return metric_window(config.simulation.window_start, t_end, config.reference.speed, raster)
 
 
 def run_design(

@@ -29,6 +29,12 @@ metric                        unit    definition
 ``limit_cycle_amp``           m/s     its amplitude, the mean over its cycles of
                                       half the peak-to-peak of ẋ_t - v_td
                                       (``None``: no limit cycle)
+``finish_time``               s       when the scan is done: on a step, the first
+                                      sample with x_t ≥ D = V_d·t_end/2 (the
+                                      scan is a line that long); on a raster
+                                      job, the first sample after which
+                                      |ẋ_t| ≤ 2% V_d to the end (``None``:
+                                      not within the run)
 ============================ ======= ==========================================
 
 ``None`` is NaN in a metrics vector (:data:`NONE_WHEN_NAN`). All metrics are
@@ -116,11 +122,12 @@ METRIC_NAMES = (
     "limit_cycle",
     "limit_cycle_freq",
     "limit_cycle_amp",
+    "finish_time",
 )
 N_METRICS = len(METRIC_NAMES)
 
 #: Metrics whose NaN means "did not happen": ``None`` in :func:`metrics_dict`.
-NONE_WHEN_NAN = ("settling_time", "limit_cycle_freq", "limit_cycle_amp")
+NONE_WHEN_NAN = ("settling_time", "limit_cycle_freq", "limit_cycle_amp", "finish_time")
 
 #: Settling band, as a fraction of V_d.
 SETTLING_BAND = 0.02
@@ -128,16 +135,17 @@ SETTLING_BAND = 0.02
 #: The window's tail starts this fraction of the window after its start.
 TAIL_FRACTION = 2.0 / 3.0
 
-_T, _VEL, _POS, _ACC, _U, _REF = (
-    COLUMNS.index(name) for name in ("t", "drive_vel", "rel_pos", "rel_acc", "u", "ref_vel")
+_T, _VEL, _POS, _ACC, _U, _REF, _XT = (
+    COLUMNS.index(name)
+    for name in ("t", "drive_vel", "rel_pos", "rel_acc", "u", "ref_vel", "drive_pos")
 )
 
 # Accumulator layout (one float vector per run); the line fit has its own slots from _LINE,
 # the limit-cycle detector from _CYCLE.
 _N, _T_PREV, _U2_PREV, _U_ENERGY, _U_MAX, _ERR_MAX, _VEL_LAST = 0, 1, 2, 3, 4, 5, 6
 _SETTLE, _PENDING, _N_WIN, _SUM_SQ, _PEAK = 7, 8, 9, 10, 11
-_N_TAIL, _SUM_SQ_TAIL, _SUM_SQ_ERR = 12, 13, 14
-_LINE = 15
+_N_TAIL, _SUM_SQ_TAIL, _SUM_SQ_ERR, _FINISH = 12, 13, 14, 15
+_LINE = 16
 _CYCLE = _LINE + LINE_SLOTS
 N_ACC = _CYCLE + CYCLE_SLOTS
 
@@ -153,14 +161,20 @@ class MetricWindow(NamedTuple):
         Start of the window's tail (its last third), in s.
     speed : float
         Final reference speed V_d, in m/s.
+    distance : float
+        Length D of a step scan, V_d·t_end/2, in m (NaN: a raster job, finished
+        when the drive comes to rest).
     """
 
     start: float
     tail_start: float
     speed: float
+    distance: float
 
 
-def metric_window(window_start: float, t_end: float, speed: float) -> MetricWindow:
+def metric_window(
+    window_start: float, t_end: float, speed: float, raster: bool = False
+) -> MetricWindow:
     """The window of a run whose last output row is at ``t_end``.
 
     Parameters
@@ -169,19 +183,22 @@ def metric_window(window_start: float, t_end: float, speed: float) -> MetricWind
         Start of the scan window and time of the run's last output row, in s.
     speed : float
         Final reference speed V_d, in m/s.
+    raster : bool
+        A raster job (its finish is the drive at rest), not a step scan.
 
     Returns
     -------
     MetricWindow
-        Same bits as :func:`make_window`, the kernels' twin.
+        Same bits as :func:`make_window`, the kernels' twin (a step scan).
 
     Examples
     --------
     >>> metric_window(1.0, 4.0, 0.05)
-    MetricWindow(start=1.0, tail_start=3.0, speed=0.05)
+    MetricWindow(start=1.0, tail_start=3.0, speed=0.05, distance=0.1)
     """
-    start = float(window_start)
-    return MetricWindow(start, start + TAIL_FRACTION * (float(t_end) - start), float(speed))
+    start, t_end, speed = float(window_start), float(t_end), float(speed)
+    distance = math.nan if raster else speed * t_end / 2.0
+    return MetricWindow(start, start + TAIL_FRACTION * (t_end - start), speed, distance)
 
 
 @njit(cache=True)
@@ -193,7 +210,8 @@ def make_window(window_start: float, t_end: float, speed: float) -> MetricWindow
     >>> make_window(1.0, 4.0, 0.05) == metric_window(1.0, 4.0, 0.05)
     True
     """
-    return MetricWindow(window_start, window_start + TAIL_FRACTION * (t_end - window_start), speed)
+    tail = window_start + TAIL_FRACTION * (t_end - window_start)
+    return MetricWindow(window_start, tail, speed, speed * t_end / 2.0)
 
 
 @njit(cache=True)
@@ -232,10 +250,11 @@ def metrics_start(acc: np.ndarray) -> None:
     --------
     >>> acc = np.ones(N_ACC)
     >>> metrics_start(acc)
-    >>> float(acc.max())
-    0.0
+    >>> float(np.nanmax(acc)), int(np.isnan(acc).sum())  # zeros, and "not finished yet"
+    (0.0, 1)
     """
     acc[:] = 0.0
+    acc[_FINISH] = math.nan  # not finished yet
 
 
 @njit(cache=True, inline="always")  # hot: inlined at numba-IR level
@@ -308,6 +327,13 @@ def metrics_add(acc: np.ndarray, row: np.ndarray, win: MetricWindow, hull: Hull)
     acc[_ERR_MAX] = max(acc[_ERR_MAX], abs(err))
     acc[_VEL_LAST] = vel
     settle_step(acc, t, vel, win.speed, SETTLING_BAND)
+    if win.distance == win.distance:  # a step scan: the first row at x_t >= D
+        if acc[_FINISH] != acc[_FINISH] and row[_XT] >= win.distance:
+            acc[_FINISH] = t
+    elif abs(vel) > SETTLING_BAND * win.speed:  # a raster job: still moving
+        acc[_FINISH] = math.nan
+    elif acc[_FINISH] != acc[_FINISH]:  # the first row at rest after the last moving one
+        acc[_FINISH] = t
     if t >= win.start:
         a = row[_ACC]
         acc[_SUM_SQ] += a * a  # same order of summation as _rms
@@ -326,7 +352,8 @@ def metrics_finish(acc: np.ndarray, win: MetricWindow, hull: Hull, out: np.ndarr
     """Write the metrics, in :data:`METRIC_NAMES` order, into ``out``.
 
     ``settling_time`` is NaN when the run has not settled; ``limit_cycle_freq`` and
-    ``limit_cycle_amp`` are NaN when there is no limit cycle.
+    ``limit_cycle_amp`` are NaN when there is no limit cycle, ``finish_time`` when
+    the scan did not finish.
 
     Examples
     --------
@@ -348,6 +375,7 @@ def metrics_finish(acc: np.ndarray, win: MetricWindow, hull: Hull, out: np.ndarr
     out[8] = math.sqrt(acc[_SUM_SQ_TAIL] / n_tail) if n_tail > 0 else math.nan
     out[9] = math.sqrt(acc[_SUM_SQ_ERR] / n_win) if n_win > 0 else math.nan
     out[10], out[11], out[12] = cycle_verdict(cycle_stats(acc, _CYCLE), win.speed)
+    out[13] = acc[_FINISH]
 
 
 @njit(cache=True)
@@ -486,5 +514,6 @@ def compute_metrics(result: SimulationResult) -> dict[str, float | None]:
     data = np.ascontiguousarray(result.data, dtype=float)
     start = config.simulation.window_start
     t_end = float(data[-1, _T]) if data.shape[0] > 0 else start
-    values = metrics_of_rows(data, metric_window(start, t_end, config.reference.speed))
+    raster = config.scan.pattern == "raster"
+    values = metrics_of_rows(data, metric_window(start, t_end, config.reference.speed, raster))
     return metrics_dict(values)

@@ -128,7 +128,7 @@ class SampledOutputs(NamedTuple):
     rows_offset : numpy.ndarray
         (N + 1,) where each run's rows start.
     window : numpy.ndarray
-        (N, 3): each run's metric window (start, tail start, speed).
+        (N, 4): each run's metric window (start, tail start, speed, distance).
     """
 
     metrics: np.ndarray
@@ -241,4 +241,4 @@ def outputs_at(o: SampledOutputs, r: int) -> HybridOutputs:
     w = o.window[r]
     samples = np.zeros((0, 6))
     return HybridOutputs(o.rows[a:b], o.flags[a:b], samples, o.metrics[r],
-                         MetricWindow(w[0], w[1], w[2]))  # fmt: skip
+                         MetricWindow(w[0], w[1], w[2], w[3]))  # fmt: skip

@@ -48,14 +48,15 @@ of 5 m_t/c_t (≤ 20 s), at least 30 s). The Section 4 step on 3 s windows is
 ``scanvib paper``'s; the former ``step`` (ideal sensors) and ``mems`` scenarios
 are gone: ``flat`` is the step with the MEMS sensors.
 
-Time to finish the scan (:func:`finish_time`): on a step, the scan is a line of
-length D = V_d·T/2 (T the scenario's run length, so that the passive input,
-which lags V_d·m_t/c_t behind, also finishes inside its run), and it is finished
-at the first output sample with x_t ≥ D. A raster job is finished when the drive
-has come to rest for good: the first time after which |ẋ_t| ≤ 2 % of the
-nominal V_d to the end of the run. For the slow method both take about twice as
-long; with the passive drive's lag the ratio is below 2 on a step (see
-``tests/test_compare.py``).
+Time to finish the scan: the metric ``finish_time`` of every run
+(:mod:`scanvib.sim.metrics`). On a step, the scan is a line of length
+D = V_d·T/2 (T the run's length, so that the passive input, which lags
+V_d·m_t/c_t behind, also finishes inside its run), and it is finished at the
+first output sample with x_t ≥ D. A raster job is finished when the drive has
+come to rest for good: the first time after which |ẋ_t| ≤ 2 % of the run's V_d
+to the end of the run. For the slow method both take about twice as long
+(its D is the same: half the speed for twice the time); with the passive
+drive's lag the ratio is below 2 on a step (see ``tests/studies/test_compare.py``).
 """
 
 from __future__ import annotations
@@ -87,7 +88,7 @@ from scanvib.io.progress import ProgressOption, steps
 from scanvib.rig.scan import job_duration, speed_command
 from scanvib.sim.batch import simulate_many
 from scanvib.sim.hybrid import run_design
-from scanvib.sim.metrics import METRIC_NAMES, SETTLING_BAND, compute_metrics, rms
+from scanvib.sim.metrics import METRIC_NAMES, compute_metrics, rms
 from scanvib.sim.simulate import SimulationResult
 from scanvib.suite import (
     RASTER_TAIL_MAX,
@@ -119,7 +120,6 @@ __all__ = [
     "build_cell",
     "check_cost_of",
     "design_method",
-    "finish_time",
     "method_config",
     "raster_tail",
     "run_cell",
@@ -206,7 +206,7 @@ METHODS: dict[str, tuple[str, str]] = {
 }
 SHAPED = {"pi_zvd": "zvd", "pi_ei": "ei"}
 #: Columns beside :data:`scanvib.sim.metrics.METRIC_NAMES` (see :class:`Outcome`).
-EXTRA_NAMES = ("finish_time", "vib_rms_end")
+EXTRA_NAMES = ("vib_rms_end",)
 
 
 @dataclass(frozen=True)
@@ -226,10 +226,10 @@ class Cell:
 class Outcome:
     """A simulated cell: its result (``None`` if it diverged) and its table row.
 
-    ``metrics`` holds :func:`~scanvib.sim.metrics.compute_metrics` and the extras of
-    :data:`EXTRA_NAMES`: ``finish_time`` (s, :func:`finish_time`) and
-    ``vib_rms_end``, the RMS of x̃̈_s over the last quarter of the scan window
-    (m/s²; larger than ``vib_rms``: the vibration grows).
+    ``metrics`` holds :func:`~scanvib.sim.metrics.compute_metrics` (``finish_time``
+    among them) and the extra of :data:`EXTRA_NAMES`: ``vib_rms_end``, the RMS of
+    x̃̈_s over the last quarter of the scan window (m/s²; larger than ``vib_rms``:
+    the vibration grows).
     """
 
     cell: Cell
@@ -332,20 +332,6 @@ def build_cell(scenario: Scenario, method: str) -> Cell:
     return Cell(scenario, method, nominal, config, design, command, shaper)
 
 
-def finish_time(result: SimulationResult, scenario: Scenario) -> float | None:
-    """When the scan is finished (s; ``None``: not within the run); module docstring."""
-    t = result.t
-    if scenario.distance is not None:
-        done = np.flatnonzero(result["drive_pos"] >= scenario.distance)
-        return float(t[done[0]]) if done.size else None
-    band = SETTLING_BAND * scenario.config.reference.speed
-    moving = np.flatnonzero(np.abs(result["drive_vel"]) > band)
-    if moving.size == 0:
-        return float(t[0])
-    last = moving[-1] + 1
-    return float(t[last]) if last < t.size else None
-
-
 def vib_rms_end(result: SimulationResult) -> float:
     """RMS of x̃̈_s over the last quarter of the scan window, m/s²."""
     t, start = result.t, result.config.simulation.window_start
@@ -355,12 +341,11 @@ def vib_rms_end(result: SimulationResult) -> float:
 
 def _failed(cell: Cell, message: str) -> Outcome:
     nan = dict.fromkeys((*METRIC_NAMES, *EXTRA_NAMES), math.nan)
-    return Outcome(cell, None, nan | {"finish_time": None}, message)
+    return Outcome(cell, None, nan | {"finish_time": None}, message)  # not finished
 
 
 def _finished(cell: Cell, result: SimulationResult, metrics: dict[str, float | None]) -> Outcome:
-    extra = {"finish_time": finish_time(result, cell.scenario), "vib_rms_end": vib_rms_end(result)}
-    return Outcome(cell, result, metrics | extra, "ok")
+    return Outcome(cell, result, metrics | {"vib_rms_end": vib_rms_end(result)}, "ok")
 
 
 def run_cell(cell: Cell) -> Outcome:

@@ -279,7 +279,7 @@ REPORT_NOTES = """Definitions. Metrics as in `scanvib.sim.metrics` (scan window 
 `simulation.window_start`; for `passive_slow` the window starts twice as late and the run
 is twice as long). **finish_time**: on a step, the first time the drive position reaches
 the scan distance D = V_d·T/2; on the raster job, the first time after which |ẋ_t| stays
-within 2% of the nominal V_d to the end of the run (the drive has come to rest). —: not
+within 2% of the run's V_d to the end of the run (the drive has come to rest). —: not
 within the run. **vib_rms_end**: RMS of x̃̈_s over the last quarter of the scan window.
 settling_time is undefined for the raster job (the command ends at 0). The scenarios are
 the long-scan suite's (`scanvib compare --list`; files in `scanvib.suite.scenarios`).
