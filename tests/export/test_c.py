@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import re
 import shutil
 import subprocess
@@ -19,13 +20,20 @@ from scanvib.discrete.sampled import design_discrete
 from scanvib.export.c import PRECISIONS, VECTOR_COLUMNS, export_c
 
 GCC = shutil.which("gcc")
+#: Under CI (``CI`` set) a missing compiler fails these tests instead of skipping them:
+#: ``.ci/run`` installs gcc and clang.
+IN_CI = bool(os.environ.get("CI"))
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]
-needs_gcc = pytest.mark.skipif(GCC is None, reason="gcc is not installed: cannot compile the C")
+needs_gcc = pytest.mark.skipif(
+    GCC is None and not IN_CI, reason="gcc is not installed: cannot compile the C"
+)
 COMPILERS = [
     "gcc",
     pytest.param(
         "clang",
-        marks=pytest.mark.skipif(shutil.which("clang") is None, reason="clang is not installed"),
+        marks=pytest.mark.skipif(
+            shutil.which("clang") is None and not IN_CI, reason="clang is not installed"
+        ),
     ),
 ]
 

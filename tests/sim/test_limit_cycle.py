@@ -249,3 +249,22 @@ def test_the_batch_kernels_give_the_same_bits_on_a_detected_cycle() -> None:
         single = np.array([math.nan if m[k] is None else m[k] for k in METRIC_NAMES])
         assert batch.metrics[i, LC] == 1.0
         assert np.array_equal(batch.metrics[i], single, equal_nan=True)
+
+
+def test_beta_10_stays_quiet_for_60_s_where_beta_160_cycles() -> None:
+    # The README's long-run finding, asserted: over 30-60 s of the continuous Section 4
+    # step, β = 160 holds the 0.95 Hz stick-slip cycle while β = 10 stays at rest in the band
+    # (its vibration is rounding noise, 15 orders below β = 160's).
+    from scanvib.config.params import PRESETS
+    from scanvib.sim.metrics import compute_metrics
+    from scanvib.sim.simulate import simulate
+
+    def late(beta: float) -> dict:
+        config = PRESETS["paper"].with_values("controller", beta=beta)
+        config = config.with_values("simulation", duration=60.0, window_start=30.0)
+        return compute_metrics(simulate(config))
+
+    quiet, cycling = late(10.0), late(160.0)
+    assert quiet["limit_cycle"] == 0.0 and quiet["vib_rms"] < 1e-9
+    assert cycling["limit_cycle"] == 1.0 and cycling["vib_rms"] > 1e-2
+    assert cycling["limit_cycle_freq"] == pytest.approx(0.95, abs=0.01)

@@ -79,12 +79,18 @@ def literal(value: float, single: bool) -> str:
 
     Examples
     --------
+    ``INFINITY`` is a float constant in C99; the double build casts it, so that
+    clang's ``-Wdouble-promotion`` does not see an implicit promotion.
+
     >>> literal(0.1, False), literal(0.1, True), literal(2.0, False), literal(float("inf"), True)
     ('0.10000000000000001', '0.100000001f', '2.0', 'INFINITY')
+    >>> literal(float("inf"), False), literal(-float("inf"), True)
+    ('((double)INFINITY)', '(-INFINITY)')
     """
     value = float(value)
     if math.isinf(value):
-        return "INFINITY" if value > 0 else "(-INFINITY)"
+        text = "INFINITY" if single else "((double)INFINITY)"
+        return text if value > 0 else f"(-{text})"
     if math.isnan(value):
         raise ValueError("a design constant is NaN")
     text = f"{float(np.float32(value)):.9g}" if single else f"{value:.17g}"
