@@ -42,25 +42,17 @@ from typing import Any
 
 import numpy as np
 
-from scanvib.config.params import PRESETS, Config
+from scanvib.config.params import PRESETS
 from scanvib.io.files import provenance, write_json, write_text
 from scanvib.sim.batch import simulate_many
 from scanvib.sim.metrics import compute_metrics
 from scanvib.sim.simulate import simulate
 from scanvib.studies.compare import METHODS, build_cell
 from scanvib.studies.robustness import run_robustness
-from scanvib.suite import Scenario, load_suite, suite_base
+from scanvib.suite import Scenario, load_suite, seeded, suite_base
 from scanvib.tuning.design import design_config
 
 OTHERS = [m for m in METHODS if m != "rig"]
-
-
-def seeded(config: Config, seed: int) -> Config:
-    """``config`` with sensor seed and (on a random plate) plate seed number ``seed``."""
-    out = config.with_values("sensors", seed=1000 + seed)
-    if out.surface.profile == "random":
-        out = out.with_values("surface", seed=2000 + seed)
-    return out
 
 
 def suite_table(scenarios: list[Scenario], seeds: int, methods: list[str]) -> dict[str, Any]:

@@ -15,8 +15,7 @@ from scanvib.discrete.sampled import design_discrete
 from scanvib.errors import ScanvibError
 from scanvib.sim.hybrid import run_design
 from scanvib.sim.metrics import compute_metrics
-from scanvib.suite import load_suite, suite_base
-from scanvib.tuning.suite_objective import SEED_OFFSETS
+from scanvib.suite import SEED_OFFSETS, load_suite, suite_base
 from scanvib.tuning.tune import max_candidates, tune, tune_spec
 
 #: Short runs (the mechanics do not depend on the length): 1.5 s scored from 0.5 s.

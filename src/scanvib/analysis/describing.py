@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from scanvib.config.params import Config
-from scanvib.discrete.sample_rate import sampled_loop_matrix
+from scanvib.discrete.sample_rate import sampled_loop_matrix, sampled_loop_states
 from scanvib.discrete.sampled import N_CTRL, design_discrete
 from scanvib.errors import ParameterError
 from scanvib.model.linear import closed_loop_model, plant_model, transfer
@@ -105,14 +105,6 @@ def _continuous(config: Config) -> Any:
     return lambda omega: {k: transfer(m.A, b, r[None, :], 0.0, omega) for k, r in rows.items()}
 
 
-def _kept(design: Any, n: int) -> list[int]:
-    """Indices of :func:`sampled_loop_matrix` kept (its rule: constant controller states go)."""
-    eye = np.eye(N_CTRL)
-    const = {n + i for i in range(N_CTRL) if np.array_equal(design.Ad[i], eye[i])
-             and not design.Bd[i].any()}  # fmt: skip
-    return [i for i in range(n + N_CTRL + 2) if i not in const]
-
-
 def _sampled(config: Config) -> Any:
     design = design_discrete(config)
     h, delay = design.period, bool(config.controller.delay)
@@ -120,9 +112,7 @@ def _sampled(config: Config) -> Any:
     n, iu, idist = p.A.shape[0], p.input_index("u"), p.input_index("disturbance")
     A, bu, bd = p.A, p.B[:, iu], p.B[:, idist]
     Z = sampled_loop_matrix(config, design, delay)
-    keep = _kept(design, n)
-    if len(keep) != Z.shape[0]:  # pragma: no cover - guards the copied rule
-        raise ParameterError("sampled loop layout changed; update limit_cycles._kept")
+    keep = sampled_loop_states(design, n)
     held = keep.index(n + N_CTRL)
     # Forcing of one period by δ = e^{jωt}: plant ∫₀ʰ e^{A(h−τ)} e^{jωτ} dτ b_δ = (jωI − A)⁻¹
     # (e^{jωh} − e^{Ah}) b_δ; the head accelerometer reads δ at the sample (x̃̈_s has it).

@@ -29,7 +29,7 @@ import numpy as np
 
 from scanvib.analysis.stability import Pole
 from scanvib.config.params import Config
-from scanvib.discrete.rig_design import loop_matrix, rig_matrices
+from scanvib.discrete.rig_design import loop_matrix, plant_readings, rig_matrices
 from scanvib.discrete.sample_rate import sample_rate_rule
 from scanvib.errors import ParameterError
 
@@ -48,15 +48,8 @@ def loop_gain(config: Config) -> Any:
     """
     import control
 
-    from scanvib.model.linear import plant_model
-
-    p = plant_model(config)
-    iu = p.input_index("u")
-    rows = [p.output_index(k) for k in ("drive_vel", "drive_acc", "rel_acc")]
-    C, D = p.C[rows], p.D[rows, iu]
-    Cm = np.vstack([C[0], C[1], C[1] + C[2], np.zeros(3)])
-    Dm = np.array([[D[0]], [D[1]], [D[1] + D[2]], [0.0]])
-    plant = control.ss(p.A, p.B[:, [iu]], Cm, Dm)
+    A_p, b, C, d = plant_readings(config)
+    plant = control.ss(A_p, b[:, None], C, d[:, None])
     A, B, Cu, Du = rig_matrices(config)
     controller = control.ss(A, B, Cu[None, :], Du[None, :])
     return -controller * plant

@@ -14,7 +14,6 @@ __all__ = ["cmd_design", "cmd_identify", "cmd_replay", "cmd_testplan", "parse_of
 
 def cmd_design(args: argparse.Namespace) -> int:
     from scanvib.config.sources import to_toml
-    from scanvib.discrete.rig_design import closed_loop_poles
     from scanvib.discrete.sample_rate import sample_rate_rule
     from scanvib.io.files import write_text
     from scanvib.suite import SUITE_BASE
@@ -29,7 +28,7 @@ def cmd_design(args: argparse.Namespace) -> int:
     check_settings(designed, explicit - DESIGN_SETS)  # what counts is the designed controller's
     outputs_for(args, config).file("--out", args.out)
     rule = sample_rate_rule(designed)
-    slowest = max(p.real for p in closed_loop_poles(designed))
+    slowest = rule["max_real_part"]  # of the continuous loop
     w = designed.design
     header = (
         f"# scanvib {__version__} design: the rig controller (controller.kind = 'rig') for this\n"

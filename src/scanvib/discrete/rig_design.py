@@ -70,7 +70,7 @@ from scanvib.discrete.layout import (
     N_MEAS,
 )
 
-__all__ = ["closed_loop_poles", "loop_matrix", "rig_matrices"]
+__all__ = ["closed_loop_poles", "loop_matrix", "plant_readings", "rig_matrices"]
 
 
 def rig_matrices(config: Config) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -134,6 +134,46 @@ def rig_matrices(config: Config) -> tuple[np.ndarray, np.ndarray, np.ndarray, np
     return A, B, Cu, Du
 
 
+def plant_readings(
+    config: Config, *, spring: bool = True
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The linearised plant from u to the readings m = [ẋ_t, ẍ_t, ẍ_t + x̃̈_s, 0].
+
+    ż = A z + b u and m = C z + d u, with z = [ẋ_t, x̃_s, x̃̇_s]
+    (:func:`scanvib.model.linear.plant_model`) and the speed command left at 0.
+    ``spring=False`` frees the head (k_s = c_s = 0, the inside of the dead band,
+    where x̃̈_s = −ẍ_t). The rig loop, its loop gain and the sampled loop of any
+    design (:func:`scanvib.discrete.sample_rate.sampled_loop_matrix`) read the
+    plant through it.
+
+    Returns
+    -------
+    A, b, C, d : numpy.ndarray
+        Shapes (3, 3), (3,), (N_MEAS, 3), (N_MEAS,); SI units.
+
+    Examples
+    --------
+    >>> from scanvib.config.params import PRESETS
+    >>> A, b, C, d = plant_readings(PRESETS["paper"])
+    >>> C[0].tolist(), d.tolist()  # the encoder reads ẋ_t; the accelerometers see u
+    ([1.0, 0.0, 0.0], [0.0, 0.55, 0.0, 0.0])
+    """
+    from scanvib.model.linear import MEASURED, plant_model  # loaded when asked
+
+    p = plant_model(config)
+    iu = p.input_index("u")
+    Ap, bu = p.A.copy(), p.B[:, iu].copy()
+    rows = [p.output_index(k) for k in MEASURED]  # ẋ_t, ẍ_t, x̃̈_s
+    Cy, dy = p.C[rows].copy(), p.D[rows, iu].copy()
+    if not spring:  # x̃̈_s = −ẍ_t: drop the strip's pull from the plant and the reading
+        Ap[2, 1:] = 0.0
+        Cy[2, 1:] = 0.0
+    C, d = np.zeros((N_MEAS, Ap.shape[0])), np.zeros(N_MEAS)
+    C[:3] = [Cy[0], Cy[1], Cy[1] + Cy[2]]
+    d[:3] = [dy[0], dy[1], dy[1] + dy[2]]
+    return Ap, bu, C, d
+
+
 def loop_matrix(
     config: Config,
     controller: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
@@ -172,22 +212,12 @@ def loop_matrix(
     >>> bool(np.max(np.linalg.eigvals(loop_matrix(cfg, rig_matrices(cfg))).real) < 0)
     True
     """
-    from scanvib.model.linear import plant_model  # loaded when asked, as in sample_rate.py
-
     A, B, Cu, Du = controller
-    p = plant_model(config)
-    Ap, bu = p.A.copy(), p.B[:, p.input_index("u")].copy()
-    rows = [p.output_index(k) for k in ("drive_vel", "drive_acc", "rel_acc")]
-    Cy, dy = p.C[rows].copy(), p.D[rows, p.input_index("u")].copy()
-    if not spring:  # x̃̈_s = −ẍ_t: drop the strip's pull from the plant and the reading
-        Ap[2, 1:] = 0.0
-        Cy[2, 1:] = 0.0
+    Ap, bu, Cm, mu = plant_readings(config, spring=spring)
     n, k = Ap.shape[0], A.shape[0]
     # m = Mz [z; c] + mu u
     Mz = np.zeros((N_MEAS, n + k))
-    Mz[:3, :n] = [Cy[0], Cy[1], Cy[1] + Cy[2]]
-    mu = np.zeros(N_MEAS)
-    mu[:3] = [dy[0], dy[1], dy[1] + dy[2]]
+    Mz[:, :n] = Cm
     # u = Cu c + Du m  ⇒  u = (Cu c + Du Mz [z; c]) / (1 − Du mu)
     u_row = Du @ Mz
     u_row[n:] += Cu

@@ -20,7 +20,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from scanvib.config.params import Config
-from scanvib.discrete.rig_design import closed_loop_poles
+from scanvib.discrete.rig_design import closed_loop_poles, plant_readings
 from scanvib.discrete.sampled import M_CMD, N_CTRL, N_MEAS, DiscreteDesign, design_discrete
 from scanvib.errors import SAMPLE_RATE, ParameterError, RunRefusedError
 
@@ -32,6 +32,7 @@ __all__ = [
     "plant_zoh",
     "sample_rate_rule",
     "sampled_loop_matrix",
+    "sampled_loop_states",
     "sampled_rule_failure",
     "spectral_radius",
 ]
@@ -57,24 +58,21 @@ def sampled_loop_matrix(
 ) -> np.ndarray:
     """Z of the linearised sampled loop z[k+1] = Z z[k] (no saturation, no fault).
 
-    z = [ẋ_t, x̃_s, x̃̇_s (ZOH plant of :func:`scanvib.model.linear.plant_model`), c, the
+    z = [ẋ_t, x̃_s, x̃̇_s (ZOH plant, read through
+    :func:`scanvib.discrete.rig_design.plant_readings`), c, the
     input held over the last interval (which the accelerometers see), the last
     output]. States of c that only hold (the offset tracker when off, u_c of a
     passive controller) are constants, not loop modes, and are left out. ``phi``
     is :func:`plant_zoh` at the design's period, if already computed.
     """
-    from scanvib.model.linear import plant_model
-
-    p = plant_model(config)
-    n, iu = p.A.shape[0], p.input_index("u")
+    _, _, C, d = plant_readings(config)
+    n = C.shape[1]
     if phi is None:
         phi = plant_zoh(config, design.period)
-    rows = [p.output_index(k) for k in ("drive_vel", "drive_acc", "rel_acc")]
-    Cy, Dy = p.C[rows], p.D[rows, iu]
     size, held, last = n + N_CTRL + 2, n + N_CTRL, n + N_CTRL + 1
     M = np.zeros((N_MEAS, size))  # the readings [ẋ_t, ẍ_t, ẍ_t + x̃̈_s, V_cmd = 0]
-    M[:3, :n] = [Cy[0], Cy[1], Cy[1] + Cy[2]]
-    M[:3, held] = [Dy[0], Dy[1], Dy[1] + Dy[2]]
+    M[:, :n] = C
+    M[:, held] = d
     u_row = np.zeros(size)
     u_row[n : n + N_CTRL] = design.Cu
     u_row += design.Du @ M
@@ -85,11 +83,28 @@ def sampled_loop_matrix(
     Z[n:held, n:held] = design.Ad
     Z[n:held] += design.Bd @ M
     Z[held], Z[last] = applied, u_row
-    eye = np.eye(N_CTRL)
-    const = {n + i for i in range(N_CTRL) if np.array_equal(design.Ad[i], eye[i])
-             and not design.Bd[i].any()}  # fmt: skip
-    keep = [i for i in range(size) if i not in const]
+    keep = sampled_loop_states(design, n)
     return Z[np.ix_(keep, keep)]
+
+
+def sampled_loop_states(design: DiscreteDesign, n_plant: int) -> list[int]:
+    """Which states of the full sampled loop :func:`sampled_loop_matrix` keeps.
+
+    The full state is [plant (``n_plant``), c (N_CTRL), held input, last output];
+    a state of c that only holds (its row of A_d is the unit row, no input) is a
+    constant, not a loop mode, and is left out.
+
+    Examples
+    --------
+    >>> from scanvib.config.params import PRESETS
+    >>> d = design_discrete(PRESETS["mems"])  # the offset tracker is off: b̂ holds
+    >>> len(sampled_loop_states(d, 3)) == 3 + N_CTRL + 2 - 1
+    True
+    """
+    eye = np.eye(N_CTRL)
+    const = {n_plant + i for i in range(N_CTRL) if np.array_equal(design.Ad[i], eye[i])
+             and not design.Bd[i].any()}  # fmt: skip
+    return [i for i in range(n_plant + N_CTRL + 2) if i not in const]
 
 
 def has_feedback(design: DiscreteDesign) -> bool:

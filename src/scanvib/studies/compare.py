@@ -93,10 +93,12 @@ from scanvib.sim.simulate import SimulationResult
 from scanvib.suite import (
     RASTER_TAIL_MAX,
     RASTER_TAIL_TAUS,
+    SAMPLE_RATE,
     SUITE_BASE,
     Scenario,
     load_suite,
     raster_tail,
+    sampled_base,
 )
 from scanvib.tuning.design import DESIGN_SETS, design_config
 
@@ -135,8 +137,9 @@ __all__ = [
     "vib_rms_end",
 ]
 
-#: Sample rate of every method when the base configuration is continuous, Hz.
-DEFAULT_RATE = 1000.0
+#: Sample rate of every method when the base configuration is continuous, Hz
+#: (:func:`scanvib.suite.sampled_base`).
+DEFAULT_RATE = SAMPLE_RATE
 #: The comparison's own defaults over the preset's (``mems`` for ``scanvib compare``):
 #: the suite's base rig, 30 s scans from 1 s (a 3 s window hides the limit cycles that
 #: build up under the dead zone); the raster scenario runs its job.
@@ -241,13 +244,6 @@ class Outcome:
     def ok(self) -> bool:
         """True if the run finished without diverging."""
         return self.result is not None
-
-
-def sampled_base(config: Config) -> Config:
-    """``config`` sampled at :data:`DEFAULT_RATE` if it is continuous."""
-    if config.controller.sample_rate > 0:
-        return config
-    return config.with_values("controller", sample_rate=DEFAULT_RATE)
 
 
 def scenarios(base: Config, folder: str | Path | None = None) -> list[Scenario]:

@@ -71,7 +71,9 @@ __all__ = [
     "NAME_PATTERN",
     "RASTER_TAIL_MAX",
     "RASTER_TAIL_TAUS",
+    "SAMPLE_RATE",
     "SCENARIO_KEYS",
+    "SEED_OFFSETS",
     "SHIPPED_ORDER",
     "SUITE_BASE",
     "SUITE_PRESET",
@@ -82,6 +84,8 @@ __all__ = [
     "raster_tail",
     "read_scenario",
     "read_scenarios",
+    "sampled_base",
+    "seeded",
     "shipped_folder",
     "suite_base",
 ]
@@ -136,6 +140,38 @@ class ScenarioFile:
 def suite_base(config: Config | None = None) -> Config:
     """The base rig: :data:`SUITE_BASE` over ``config`` (default: the ``mems`` preset)."""
     return apply(PRESETS[SUITE_PRESET] if config is None else config, SUITE_BASE)
+
+
+#: Sample rate given to a continuous base configuration (every suite verdict is sampled), Hz.
+SAMPLE_RATE = 1000.0
+#: Seed k of a suite study: ``sensors.seed = 1000 + k``, ``surface.seed = 2000 + k``.
+SEED_OFFSETS = (1000, 2000)
+
+
+def sampled_base(config: Config) -> Config:
+    """``config`` sampled at :data:`SAMPLE_RATE` if it is continuous, else as it is.
+
+    Examples
+    --------
+    >>> sampled_base(PRESETS["paper"]).controller.sample_rate
+    1000.0
+    """
+    if config.controller.sample_rate > 0:
+        return config
+    return config.with_values("controller", sample_rate=SAMPLE_RATE)
+
+
+def seeded(config: Config, k: int) -> Config:
+    """``config`` with seed number ``k`` of the sensors and the plate (:data:`SEED_OFFSETS`).
+
+    Examples
+    --------
+    >>> c = seeded(suite_base(), 3)
+    >>> c.sensors.seed, c.surface.seed
+    (1003, 2003)
+    """
+    sensors, surface = SEED_OFFSETS
+    return config.with_values("sensors", seed=sensors + k).with_values("surface", seed=surface + k)
 
 
 def shipped_folder() -> Path:

@@ -57,16 +57,14 @@ from scanvib.discrete.sampled import DiscreteDesign, design_discrete
 from scanvib.errors import SimulationError
 from scanvib.sim.batch import simulate_many
 from scanvib.sim.metrics import METRIC_NAMES
-from scanvib.suite import load_suite
+from scanvib.suite import load_suite, sampled_base, seeded
 from scanvib.tuning.spec import KIND, Evaluation, Knob, TuneSpec
 
 __all__ = [
     "CYCLE_PENALTY",
-    "DEFAULT_RATE",
     "LIMIT_WEIGHT",
     "LOUD_MARGIN_DB",
     "LOUD_WEIGHT",
-    "SEED_OFFSETS",
     "SPEED_FRACTION",
     "SPEED_WEIGHT",
     "Run",
@@ -74,7 +72,6 @@ __all__ = [
     "candidate_config",
     "passive_design",
     "pole_real",
-    "sampled",
     "score",
     "suite_runs",
 ]
@@ -91,10 +88,6 @@ SPEED_FRACTION = 0.02
 SPEED_WEIGHT = 10.0
 #: dB of J per 100 % over the ``u_max`` limit, or per ``pole_rate`` of the pole over its limit.
 LIMIT_WEIGHT = 10.0
-#: Seed k runs with sensors.seed = 1000 + k and surface.seed = 2000 + k.
-SEED_OFFSETS = (1000, 2000)
-#: Sample rate of a continuous base configuration, Hz (as ``scanvib compare``).
-DEFAULT_RATE = 1000.0
 
 _VIB, _U, _SPEED, _CYCLE = (
     METRIC_NAMES.index(k) for k in ("vib_rms", "u_max", "speed_error_rms", "limit_cycle")
@@ -111,18 +104,6 @@ class Run(NamedTuple):
     nominal: Config  #: the model the design is made on
 
 
-def sampled(config: Config) -> Config:
-    """``config`` sampled at :data:`DEFAULT_RATE` if it is continuous."""
-    if config.controller.sample_rate > 0:
-        return config
-    return config.with_values("controller", sample_rate=DEFAULT_RATE)
-
-
-def _seeded(config: Config, k: int) -> Config:
-    a, b = SEED_OFFSETS
-    return config.with_values("sensors", seed=a + k).with_values("surface", seed=b + k)
-
-
 def suite_runs(base: Config, spec: TuneSpec) -> list[Run]:
     """The runs of one candidate: scenarios × seeds × plants (:class:`Run`), in that order.
 
@@ -134,9 +115,9 @@ def suite_runs(base: Config, spec: TuneSpec) -> list[Run]:
     [('flat', 0, 1000), ('flat', 1, 1001), ('rough', 0, 1000), ('rough', 1, 1001)]
     """
     out = []
-    for s in load_suite(sampled(base), spec.folder, spec.scenarios or None):
+    for s in load_suite(sampled_base(base), spec.folder, spec.scenarios or None):
         for k in range(spec.seeds):
-            config, nominal = _seeded(s.config, k), _seeded(s.nominal, k)
+            config, nominal = seeded(s.config, k), seeded(s.nominal, k)
             out.append(Run(s.name, k, 0, config, nominal))
             for p, plant in enumerate(spec.perturb, start=1):
                 out.append(Run(s.name, k, p, apply(config, plant), nominal))
@@ -251,7 +232,7 @@ class SuiteObjective:
     ----------
     base : Config
         The rig: the suite's base configuration (a continuous one is sampled at
-        :data:`DEFAULT_RATE`); its controller section (other than the tuned values)
+        :data:`scanvib.suite.SAMPLE_RATE`); its controller section (other than the tuned values)
         is kept in every candidate.
     spec : TuneSpec
         The family, scenarios, seeds, perturbations and limits.

@@ -53,7 +53,7 @@ from scanvib.config.params import Config
 from scanvib.errors import ConfigError
 from scanvib.io.progress import progress_bar
 from scanvib.sim.budget import check_cost, check_run, run_cost
-from scanvib.suite import load_suite
+from scanvib.suite import load_suite, sampled_base
 from scanvib.tuning.spec import (
     DEFAULT_FAMILY,
     FAMILIES,
@@ -68,7 +68,6 @@ from scanvib.tuning.spec import (
 from scanvib.tuning.suite_objective import (
     SuiteObjective,
     candidate_config,
-    sampled,
     suite_runs,
 )
 from scanvib.tuning.tune_inputs import (
@@ -145,7 +144,7 @@ def study_configs(base: Config, family: str, folder: str | Path | None = None) -
     knobs, start = FAMILIES[family], start_values(base, family)
     return [
         candidate_config(s.config, family, knobs, start)
-        for s in load_suite(sampled(base), None if folder is None else str(folder))
+        for s in load_suite(sampled_base(base), None if folder is None else str(folder))
     ]
 
 
@@ -224,7 +223,7 @@ def tune_spec(
         )
     plants = tuple(plant_scenario(base, p, i) for i, p in enumerate(perturb))
     where = None if folder is None else str(folder)
-    chosen = tuple(s.name for s in load_suite(sampled(base), where, scenarios))
+    chosen = tuple(s.name for s in load_suite(sampled_base(base), where, scenarios))
     spec = TuneSpec(family, knobs, start, chosen, seeds, plants, u_max, speed_error, pole_rate,
                     starts, maxiter, where, confirm)  # fmt: skip
     candidate_config(base, family, knobs, start)  # the family runs on this base
@@ -282,7 +281,7 @@ def search(base: Config, spec: TuneSpec, progress: bool | None = None) -> TuneRe
             top = sorted(ev.order, key=lambda e: e.objective)[:CONFIRM_TOP]
             cv.evaluate([spec.start, *(e.values for e in top)])
             best, start, confirmed = cv.best(), cv.seen[spec.start], tuple(cv.order)
-    config = candidate_config(sampled(base), spec.family, spec.knobs, best.values)
+    config = candidate_config(sampled_base(base), spec.family, spec.knobs, best.values)
     return TuneResult(best, start, config, len(ev.seen), time.perf_counter() - started,
                       message, spec, tuple(ev.order), confirmed)  # fmt: skip
 
