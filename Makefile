@@ -5,7 +5,7 @@ PY      = $(VENV)/bin/python
 STAMP   = $(VENV)/.scanvib-installed
 LINT_PATHS = src tests $(wildcard bench) examples docs
 
-.PHONY: run test lint format bench targets docs clean
+.PHONY: run test lint format bench targets docs mutation clean
 
 $(PY):
 	$(PYTHON) -m venv $(VENV)
@@ -37,12 +37,23 @@ format: $(STAMP)
 bench: $(STAMP)
 	$(PY) bench/run.py --quick
 	$(PY) bench/export_c.py
+	$(PY) bench/ui_latency.py
 
 targets: $(STAMP)
 	$(PY) bench/targets.py
 
 docs: $(STAMP)
 	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --site-dir site
+
+# Mutation testing of the core (issue 15 point 7), outside `make test`: mutmut 3 in a copy at
+# $(MUTWORK) (never under src/), plain-Python kernels, one worker at low priority.
+MUTWORK ?= /tmp/scanvib-mutation
+MUTANTS ?=
+mutation: $(STAMP)
+	$(VENV)/bin/mutmut --version >/dev/null 2>&1 || $(PY) -m pip install --quiet 'mutmut>=3.10'
+	$(PY) bench/mutation.py prepare --work $(MUTWORK)
+	cd $(MUTWORK) && NUMBA_DISABLE_JIT=1 nice -n 15 $(abspath $(VENV))/bin/mutmut run --max-children 1 $(MUTANTS)
+	$(PY) bench/mutation.py report --work $(MUTWORK) --out bench/results
 
 clean:
 	rm -rf $(VENV) results site .pytest_cache .ruff_cache

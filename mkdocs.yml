@@ -88,6 +88,7 @@ nav:
   - The model: model.md
   - Notation: notation.md
   - Sensors and rig conditions: sensors.md
+  - Design in the browser: ui.md
   - CLI reference: cli.md
   - API reference:
       - reference/index.md
@@ -104,4 +105,5 @@ nav:
       - export: reference/export.md
       - suite: reference/suite.md
       - studies: reference/studies.md
+      - ui: reference/ui.md
   - Examples: examples.md

@@ -1,12 +1,14 @@
 """Coverage of the 95 % intervals of ``scanvib identify`` over seeded synthetic rigs.
 
 Each draw is a plant from a seeded Latin hypercube over the ranges of
-``tests/test_identify.py`` (k_s/m_s 500-10000 and c_s/m_s 0.5-20 on a log
+``tests/identify/test_pipeline.py`` (k_s/m_s 500-10000 and c_s/m_s 0.5-20 on a log
 scale, d 0-2, b_t/m_t and c_t/m_t 0.2-2 on a log scale), the ``mems``
 sensors (sensor seed 1000 + draw), a test plan from
 :func:`scanvib.identify.testplan.make_plan` built from a rough (±20 %) guess of the
 drive, played open loop with :func:`scanvib.sim.openloop.play` (the simulator)
 and identified with :func:`scanvib.identify.pipeline.identify`. For every parameter
+(and the head accelerometer's gain γ = 1 + s_head, whose truth is the preset's
+scale error)
 it counts the draws whose 95 % interval holds the truth, and prints the
 coverage with its 95 % Clopper-Pearson interval and the median relative
 half-width of the intervals (relative to max(d, 0.1 m/s²) for d, whose
@@ -32,7 +34,9 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
-NAMES = ("bt_mt", "ct_mt", "ks_ms", "cs_ms", "d")
+PLANT = ("bt_mt", "ct_mt", "ks_ms", "cs_ms", "d")
+#: The plant ratios and the head accelerometer's fitted gain γ = 1 + s_head.
+NAMES = (*PLANT, "gain")
 RANGES = {"ks_ms": (500.0, 10000.0, True), "cs_ms": (0.5, 20.0, True), "d": (0.0, 2.0, False),
           "bt_mt": (0.2, 2.0, True), "ct_mt": (0.2, 2.0, True)}  # fmt: skip
 
@@ -73,14 +77,25 @@ def one_draw(args: tuple[int, dict[str, float], tuple[float, float], float, int]
     except Exception as exc:  # a failed draw is reported, not fatal
         return {"index": index, "truth": plant, "error": str(exc)}
     t2 = time.perf_counter()
-    est = result.estimates
+    est = {**result.estimates, "gain": result.fit.gain}
+    truth = {**plant, "gain": 1.0 + rig.sensors.head_acc_scale}
     out = {
-        "index": index, "truth": plant, "sensor_seed": sensor_seed, "duration_s": duration,
+        "index": index, "truth": truth, "sensor_seed": sensor_seed, "duration_s": duration,
         "value": {n: est[n].value for n in NAMES},
         "half_width": {n: est[n].half_width for n in NAMES},
         "seconds_simulate": t1 - t0, "seconds_identify": t2 - t1,
         "stages": {row["parameter"]: row["stages"] for row in result.table()},
         "rms_over_sigma": result.fit.rms / result.fit.sigma_rel,
+        # what γ's interval is built from: the fit's own part, the stage-1 drive scale and
+        # how γ̂ moves with it, and the offsets (their truths are the preset's)
+        "gain_fit_half_width": result.fit.gain_fit_half_width,
+        "gain_dof": result.fit.gain_dof,
+        "gain_drive_scale_sensitivity": list(result.fit.drive_scale_sensitivity),
+        "calibration": [vars(c) for c in result.drive.calibrations],
+        "sensors": {"drive_acc_scale": rig.sensors.drive_acc_scale,
+                    "drive_acc_bias": rig.sensors.drive_acc_bias,
+                    "head_acc_bias": rig.sensors.head_acc_bias},
+        "residual_offsets": result.fit.offsets,
     }  # fmt: skip
     extra = getattr(result.fit, "variants", None)
     if extra:

@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
 PACKAGE = ROOT / "src" / "scanvib"
 ROOMS = ("config", "model", "io", "rig", "discrete", "sim", "analysis", "tuning", "identify",
-         "export", "studies")  # fmt: skip
+         "export", "studies", "ui")  # fmt: skip
 
 
 def load(path: Path) -> ModuleType:

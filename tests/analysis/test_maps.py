@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from hand_loop import LOOP, linear_closed_loop
 from scanvib.analysis.maps import (
     grid_from_values,
     make_grid,
@@ -18,6 +19,13 @@ from scanvib.model.linear import closed_loop_model
 from scanvib.sim.simulate import simulate
 
 PAPER = Config()
+
+
+def hand_max_real(config: Config) -> float:
+    """Largest real part of the closed-loop poles of the hand-written loop, 1/s."""
+    M = linear_closed_loop(config)
+    assert not M[LOOP.stop :, LOOP].any() and not M[:, 0].any()  # the block structure
+    return float(np.max(np.linalg.eigvals(M[LOOP, LOOP]).real))
 
 
 @pytest.mark.parametrize(
@@ -71,10 +79,34 @@ def test_map_values_are_the_pole_maxima_at_each_point() -> None:
             A = closed_loop_model(PAPER.with_values("controller", alpha=a, T=T)).A
             assert m.max_real[j, i] == pytest.approx(np.max(np.linalg.eigvals(A).real), rel=1e-12)
     assert m.design == (60.0, 0.1)
-    assert m.design_max_real == pytest.approx(-7.06107, abs=1e-4)
+    # The design point against the loop written out by hand from docs/model.md.
+    assert m.design_max_real == pytest.approx(hand_max_real(PAPER), rel=1e-9)
     assert m.stable.any() and not m.stable.all()
     with pytest.raises(ParameterError, match="both"):
         stability_map(PAPER, x, x)
+
+
+def test_design_point_is_the_hand_written_loop_and_its_dominant_pole() -> None:
+    """−7.061 1/s at (α, T, β) = (60, 0.1, 160): the six loop poles of the hand-written
+    matrix; the other four eigenvalues are x_t's and V_d's zeros and the reference filter's
+    double pole at −ξω (Eq. 10, ξ = 1, ω = 11 rad/s)."""
+    M = linear_closed_loop(PAPER)
+    everything = np.sort_complex(np.linalg.eigvals(M))
+    loop = np.linalg.eigvals(M[LOOP, LOOP])
+    w = PAPER.reference.omega
+    others = np.array([0.0, 0.0, -w, -w])
+    # (a double pole comes out split by about √eps·ω)
+    np.testing.assert_allclose(
+        everything, np.sort_complex(np.concatenate([loop, others])), rtol=0, atol=1e-6 * w
+    )
+    m = stability_map(PAPER, make_grid("alpha", 60, 60, 1), make_grid("T", 0.1, 0.1, 1))
+    assert m.design_max_real == m.max_real[0, 0] == pytest.approx(hand_max_real(PAPER), rel=1e-9)
+    assert m.design_max_real < 0.0  # the paper's design is stable
+    # Off the design, the map follows the hand-written loop too (β is not on these axes).
+    for alpha, T in ((0.0, 0.01), (400.0, 0.01), (600.0, 0.3)):
+        c = PAPER.with_values("controller", alpha=alpha, T=T)
+        one = stability_map(c, make_grid("alpha", alpha, alpha, 1), make_grid("T", T, T, 1))
+        assert one.max_real[0, 0] == pytest.approx(hand_max_real(c), rel=1e-9, abs=1e-9)
 
 
 def _linear(config: Config, duration: float, **sim: float) -> Config:

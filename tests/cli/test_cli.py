@@ -10,9 +10,13 @@ import sys
 import tomllib
 from pathlib import Path
 
+import numpy as np
 import pytest
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
 from cli_run import run
+from scanvib.config.params import PRESETS
 from scanvib.model.loop import COLUMNS
 
 HEADER = "t,drive_pos,drive_vel,drive_acc,rel_pos,rel_vel,rel_acc,u,ref_vel,ref_acc,err_vel,err_acc"
@@ -176,6 +180,78 @@ def test_console_script_paper_end_to_end(tmp_path: Path) -> None:
         [*cmd, "simulate", "--beta", "-1"], capture_output=True, text=True, timeout=120
     )
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1 and "Traceback" not in bad.stderr
+
+
+#: Golden runs of Section 4 from the reference solver (tests/data/README.md).
+GOLDEN = Path(__file__).parents[1] / "data"
+
+
+def _at_golden(line: Line2D, name: str, column: str) -> tuple[np.ndarray, np.ndarray, float]:
+    """A figure line's y at the golden file's times, the golden column and its peak."""
+    golden = np.genfromtxt(GOLDEN / name, delimiter=",", names=True)
+    x, y = np.asarray(line.get_xdata()), np.asarray(line.get_ydata())
+    index = np.searchsorted(x, golden["t"] - 1e-9)
+    np.testing.assert_allclose(x[index], golden["t"], rtol=0, atol=1e-12)
+    return y[index], golden[column], float(np.max(np.abs(golden[column])))
+
+
+def test_paper_figures_show_the_runs_of_section_4(
+    capsys: pytest.CaptureFixture[str], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """What ``scanvib paper`` draws: the golden runs of the reference solver (to the
+    simulator's accuracy target, tests/test_golden.py), Eq. (10)'s v_td and the passive
+    drive of Eq. (1), solved by hand."""
+    saved: list[Figure] = []
+    original = Figure.savefig
+
+    def capture(fig: Figure, *args: object, **kwargs: object) -> None:
+        saved.append(fig)
+        original(fig, *args, **kwargs)
+
+    monkeypatch.setattr(Figure, "savefig", capture)
+    code, _, err = run(capsys, "paper", "--out", str(tmp_path / "paper"))
+    assert code == 0, err
+    titles = [f.axes[0].get_title() for f in saved]
+    heads = ("Fig. 4(a)", "Fig. 4(b)", "Fig. 4(c)", "Fig. 5(a)", "Fig. 5(b)", "Beyond the paper")
+    assert len(saved) == 6 and all(t.startswith(h) for t, h in zip(titles, heads, strict=True))
+    assert all(len(f.axes) == 1 for f in saved)
+    fig4a, fig4b, fig4c, fig5a, fig5b, long = (f.axes[0].get_lines() for f in saved)
+    assert [ln.get_label() for ln in fig4a] == ["β = 5", "β = 10", "β = 160"]
+    assert [ln.get_label() for ln in fig4b] == ["β = 5", "β = 10", "β = 160"]
+    for line in (*fig4a, *fig4b, *fig4c, *fig5a, *fig5b):
+        x = line.get_xdata()
+        assert x.size == 30001 and x[0] == 0.0 and x[-1] == pytest.approx(3.0)  # 0.1 ms
+    # Fig. 4(a), 4(c), 5(b): the golden runs of β = 5 and 160 and the passive run.
+    for line, name in ((fig4a[0], "paper_beta5.csv"), (fig4a[2], "paper_beta160.csv")):
+        shown, golden, peak = _at_golden(line, name, "err_vel")
+        assert np.max(np.abs(shown - golden)) <= 1e-4 * peak
+    speeds = (
+        (fig4c[0], "paper_beta5.csv"),
+        (fig4c[2], "paper_beta160.csv"),
+        (fig5a[0], "paper_beta160.csv"),
+        (fig5a[1], "paper_passive.csv"),
+    )
+    for line, name in speeds:
+        shown, golden, peak = _at_golden(line, name, "drive_vel")
+        assert np.max(np.abs(shown - golden)) <= 1e-4 * peak
+    for line, name in ((fig5b[0], "paper_beta160.csv"), (fig5b[1], "paper_passive.csv")):
+        shown, golden, peak = _at_golden(line, name, "rel_pos")
+        assert np.max(np.abs(shown - 1e3 * golden)) <= 1e-5 * 1e3 * peak  # drawn in mm
+    # v_td of Eq. (10) with ξ = 1: V_d (1 − (1 + ωt) e^{−ωt}); the passive drive of Eq. (1)
+    # under u = (c_t/b_t) V_d: V_d (1 − e^{−(c_t/m_t) t}) (Table 2).
+    paper = PRESETS["paper"]
+    v_d, w, c = paper.reference.speed, paper.reference.omega, paper.plant.ct_mt
+    for line in (fig4c[3], fig5a[2]):
+        t = line.get_xdata()
+        assert line.get_label() == "$v_{td}$"
+        v_td = v_d * (1 - (1 + w * t) * np.exp(-w * t))
+        np.testing.assert_allclose(line.get_ydata(), v_td, rtol=0, atol=1e-12)
+    t = fig5a[1].get_xdata()
+    np.testing.assert_allclose(fig5a[1].get_ydata(), -v_d * np.expm1(-c * t), rtol=0, atol=1e-12)
+    # Beyond the paper: |x̃̈_s| over 60 s on a log axis (every 10th 0.1 ms step).
+    assert saved[5].axes[0].get_yscale() == "log"
+    x, y = long[0].get_xdata(), long[0].get_ydata()
+    assert x.size == 60001 and x[-1] == pytest.approx(60.0) and np.all(y > 0.0)
 
 
 def test_outputs_get_the_usual_file_mode(

@@ -6,11 +6,18 @@ import json
 import math
 import subprocess
 import sys
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pytest
+from matplotlib.figure import Figure
 
+from scanvib.analysis.report import analyze
 from scanvib.cli import main
+from scanvib.config.params import PRESETS
+from scanvib.model.linear import closed_loop_model
 
 SMALL_GRIDS = [
     "--alpha-grid",
@@ -120,6 +127,136 @@ def test_console_script_writes_every_output(tmp_path: Path) -> None:
     maps = data["stability_maps"]
     assert [m["x"]["name"] + "," + m["y"]["name"] for m in maps] == ["alpha,T", "alpha,beta"]
     assert len(maps[0]["max_real_part"]) == 3 and len(maps[0]["max_real_part"][0]) == 4
+
+
+@dataclass(frozen=True)
+class Analyzed:
+    """``scanvib analyze --preset paper`` with the small grids: its JSON and saved figures."""
+
+    data: dict[str, Any]
+    figures: list[Figure]
+
+    def figure(self, title: str) -> Figure:
+        """The one figure whose top title starts with ``title``."""
+        found = [f for f in self.figures if f.axes[0].get_title().startswith(title)]
+        assert len(found) == 1, title
+        return found[0]
+
+
+@pytest.fixture(scope="module")
+def analyzed(tmp_path_factory: pytest.TempPathFactory) -> Analyzed:
+    """One in-process ``analyze --json --out`` run, every figure captured as it is saved."""
+    tmp = tmp_path_factory.mktemp("analyze")
+    saved: list[Figure] = []
+    original = Figure.savefig
+
+    def capture(fig: Figure, *args: object, **kwargs: object) -> None:
+        saved.append(fig)
+        original(fig, *args, **kwargs)
+
+    argv = ["analyze", "--preset", "paper", "--json", str(tmp / "a.json"), "--out",
+            str(tmp / "out"), *SMALL_GRIDS]  # fmt: skip
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(Figure, "savefig", capture)
+        assert main(argv) == 0
+    return Analyzed(json.loads((tmp / "a.json").read_text()), saved)
+
+
+def _max_real(**controller: float) -> float:
+    """max Re of the eigenvalues of the paper loop's A with these controller values, 1/s."""
+    A = closed_loop_model(PRESETS["paper"].with_values("controller", **controller)).A
+    return float(np.max(np.linalg.eigvals(A).real))
+
+
+@pytest.mark.parametrize(("y_name", "design"), [("T", (60.0, 0.1)), ("beta", (60.0, 160.0))])
+def test_map_figures_show_the_pole_maxima_and_the_design(
+    analyzed: Analyzed, y_name: str, design: tuple[float, float]
+) -> None:
+    fig = analyzed.figure(f"max Re(p) of the closed loop over (alpha, {y_name})")
+    assert len(fig.axes) == 2  # the map and its colour bar
+    ax = fig.axes[0]
+    assert ax.get_xscale() == "linear" and ax.get_yscale() == "log"  # 0:600:4, ...:log
+    entry = next(m for m in analyzed.data["stability_maps"] if m["y"]["name"] == y_name)
+    alphas = np.linspace(0.0, 600.0, 4)
+    ys = np.geomspace(0.01, 0.3, 3) if y_name == "T" else np.geomspace(5.0, 500.0, 3)
+    # Every cell: the largest real part of the closed-loop poles at that (α, y), computed here.
+    expected = np.array([[_max_real(alpha=a, **{y_name: y}) for a in alphas] for y in ys])
+    shown = np.asarray(ax.collections[0].get_array()).reshape(3, 4)
+    np.testing.assert_allclose(shown, expected, rtol=1e-12)
+    np.testing.assert_array_equal(shown, np.array(entry["max_real_part"]))
+    star = next(line for line in ax.get_lines() if line.get_label().startswith("design"))
+    assert (star.get_xdata()[0], star.get_ydata()[0]) == design
+
+
+def test_estimator_bode_is_eq_11_and_the_ideal_differentiator(analyzed: Analyzed) -> None:
+    """Eq. (11) from x̃_s: W/X̃_s = jω (jωT/(jωT + 1))², T = 0.1 s, against jω."""
+    fig = analyzed.figure("Velocity estimate (Eq. 11)")
+    mag, phase = fig.axes
+    est, ideal = mag.get_lines()[:2]
+    w = est.get_xdata()
+    assert 0.1 <= w[0] < 0.11 and 9e3 < w[-1] <= 1e4 and w.size > 1000
+    s, T = 1j * w, 0.1
+    eq_11 = s * (s * T / (s * T + 1)) ** 2
+    np.testing.assert_allclose(est.get_ydata(), 20 * np.log10(np.abs(eq_11)), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(ideal.get_ydata(), 20 * np.log10(w), rtol=0, atol=1e-9)
+    # phase: 90° for jω, and 90° + 2·(90° − atan ωT) for the estimate (anchored in (−180°, 180°])
+    est_p, ideal_p = phase.get_lines()[:2]
+    est_phase = 270.0 - 2 * np.degrees(np.arctan(w * T))
+    np.testing.assert_allclose(est_p.get_ydata(), est_phase, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(ideal_p.get_ydata(), 90.0, rtol=0, atol=1e-9)
+    marks = sorted(line.get_xdata()[0] for line in mag.get_lines()[2:])
+    assert marks == pytest.approx(sorted([1 / T, math.sqrt(2518.0)]), rel=1e-15)
+
+
+def test_disturbance_bode_shows_the_passive_mode_and_its_removal(analyzed: Analyzed) -> None:
+    """Open loop, u held: x̃̈_s/δ = s²/(s² + (c_s/m_s) s + k_s/m_s) (Table 2)."""
+    mag, _ = analyzed.figure("Disturbance on the detection unit").axes
+    passive, closed = mag.get_lines()
+    assert passive.get_label().startswith("open loop") and closed.get_label() == "closed loop"
+    w = passive.get_xdata()
+    s = 1j * w
+    exact = 20 * np.log10(np.abs(s**2 / (s**2 + 1.88 * s + 2518.0)))
+    np.testing.assert_allclose(passive.get_ydata(), exact, rtol=0, atol=1e-8)
+    peak = np.argmax(passive.get_ydata())
+    assert w[peak] == pytest.approx(math.sqrt(2518.0), rel=2e-3)  # the head mode
+    # the passive peak √(k_s/m_s)/(c_s/m_s) ≈ 26.7 (28.5 dB); the loop takes it below 0 dB
+    assert passive.get_ydata()[peak] > 20.0 > 0.0 > closed.get_ydata()[peak]
+
+
+def test_loop_gain_bode_crosses_0_db_where_the_json_says(analyzed: Analyzed) -> None:
+    margins = analyzed.data["margins"]
+    mag, phase = analyzed.figure("Loop gain broken at the motor input u").axes
+    curve = mag.get_lines()[0]
+    w, db = curve.get_xdata(), curve.get_ydata()
+    k = np.flatnonzero(np.diff(np.sign(db)) != 0)
+    assert k.size == 1  # one gain crossover
+    i = int(k[0])  # interpolate the crossing linearly in log ω
+    lw = np.log(w[i]) - db[i] * (np.log(w[i + 1]) - np.log(w[i])) / (db[i + 1] - db[i])
+    assert math.exp(lw) == pytest.approx(margins["gain_crossover_rad_s"], rel=1e-4)
+    phi = np.interp(lw, np.log(w), phase.get_lines()[0].get_ydata())
+    assert phi + 180.0 == pytest.approx(margins["phase_margin_deg"], abs=1e-2)
+    # marked: the crossover (no phase crossover: GM infinite), the 0 dB and −180° levels
+    verticals = [
+        ln.get_xdata()[0] for ln in mag.get_lines()[1:] if ln.get_xdata()[0] == ln.get_xdata()[1]
+    ]
+    assert verticals == [margins["gain_crossover_rad_s"]]
+    assert margins["phase_crossover_rad_s"] is None
+
+
+def test_pole_plot_points_are_the_poles_analyze_reports(analyzed: Analyzed) -> None:
+    import matplotlib.pyplot as plt
+
+    ax = analyze(PRESETS["paper"]).plot()
+    try:
+        closed = ax.get_lines()[0]
+        shown = np.asarray(closed.get_xdata()) + 1j * np.asarray(closed.get_ydata())
+    finally:
+        plt.close(ax.figure)
+    reported = np.array([complex(*p) for p in analyzed.data["closed_loop_poles"]])
+    np.testing.assert_array_equal(np.sort_complex(shown), np.sort_complex(reported))
+    eig = np.linalg.eigvals(closed_loop_model(PRESETS["paper"]).A)
+    np.testing.assert_allclose(np.sort_complex(shown), np.sort_complex(eig), rtol=1e-12)
+    assert analyzed.data["dominant_pole"]["re"] == pytest.approx(np.max(eig.real), rel=1e-12)
 
 
 @pytest.mark.parametrize(

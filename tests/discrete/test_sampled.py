@@ -118,13 +118,27 @@ def test_sampled_loop_converges_to_continuous_with_order_one(paper: Config) -> N
     assert errors[-1] < 5e-3
 
 
+#: Vibration metrics that are smooth in the sample rate on the dead-zone plant. Left out:
+#: ``limit_cycle`` (a 0/1 verdict) and ``settling_time`` (the first sample after which the
+#: speed stays in a ±2% band: it jumps by whole samples, quantised by the band crossing).
+SMOOTH_VIBRATION = ("vib_rms", "vib_peak", "vib_rms_tail", "rel_pos_pp_detrended")
+
+
 def test_sampled_vibration_metrics_converge_on_the_dead_zone_plant(paper: Config) -> None:
+    """The zero-order hold's error is O(h) (docs/model.md, section 8): order ≥ 0.8 per halving.
+
+    The continuous loop barely vibrates (vib_rms 1e-5 m/s²) and the hold adds its own
+    O(h) vibration (1.3 × that at 8 kHz), so the rates go down to 64 kHz, where the gap
+    is 16% of the metric: a reference off by more than about 6% breaks the order there.
+    """
     cont = compute_metrics(simulate(paper))
-    gaps = []
-    for fs in (2000.0, 8000.0):
-        m = compute_metrics(simulate_sampled(paper.with_values("controller", sample_rate=fs)))
-        gaps.append(abs(m["speed_error_final"] - cont["speed_error_final"]))
-    assert gaps[1] < gaps[0] / 2
+    rates = (8000.0, 16000.0, 32000.0, 64000.0)
+    runs = [compute_metrics(simulate_sampled(paper.with_values("controller", sample_rate=fs)))
+            for fs in rates]  # fmt: skip
+    for key in (*SMOOTH_VIBRATION, "speed_error_final"):
+        gaps = np.array([abs(m[key] - cont[key]) for m in runs])
+        orders = np.log2(gaps[:-1] / gaps[1:])
+        assert np.all(orders >= 0.8), (key, gaps, orders)
 
 
 def test_saturation_stays_bounded_and_anti_windup_matters(paper: Config) -> None:
@@ -146,12 +160,28 @@ def test_rate_limit_and_delay(paper: Config) -> None:
     du = np.diff(r["u"])
     assert np.max(np.abs(du)) <= 20.0 * 1e-3 + 1e-12
     short = {"duration": 0.2, "window_start": 0.0}
-    plain = simulate_sampled(config.with_values("simulation", **short))
     late = simulate_sampled(config.with_values("controller", delay=True).with_values(
         "simulation", **short))  # fmt: skip
+    # With the delay, sample k applies what sample k-1 computed. Replay the readings of the
+    # run through Controller: the accelerometers see the input held over the previous
+    # interval, i.e. the output of sample k-2.
     n_sub = round(1e-3 / config.simulation.dt)
-    # With the delay, sample k applies what sample k-1 computed (states differ later on).
-    assert late["u"][n_sub] == 0.0 and plain["u"][n_sub] != 0.0
+    p = config.plant
+    ctrl = Controller(design(config, 1000.0))
+    applied_prev, computed_prev = 0.0, 0.0  # the initial input, before sample 0
+    outputs = []
+    for k in range(200):
+        row = k * n_sub
+        vel, xs, vs = late["drive_vel"][row], late["rel_pos"][row], late["rel_vel"][row]
+        acc = -p.ct_mt * vel + p.bt_mt * applied_prev
+        g = -p.cs_ms * vs - p.ks_ms * xs
+        f = np.sign(g) * max(abs(g) - p.d, 0.0)
+        u = ctrl.step(vel, acc, f, config.reference.speed)
+        # held over the whole interval [t_k, t_k+1): every sub-step row of sample k
+        assert np.all(late["u"][row : row + n_sub] == computed_prev), k
+        applied_prev, computed_prev = computed_prev, u
+        outputs.append(u)
+    assert np.ptp(outputs) > 0.1  # the controller's output does move over the run
 
 
 def test_a_nan_command_never_reaches_the_motor(paper: Config) -> None:

@@ -8,16 +8,19 @@ import os
 import re
 import shutil
 import subprocess
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from scanvib.cli import main
-from scanvib.config.params import PRESETS
+from scanvib.config.params import PRESETS, Config
 from scanvib.discrete.controller import Controller
 from scanvib.discrete.sampled import design_discrete
+from scanvib.errors import ParameterError
 from scanvib.export.c import PRECISIONS, VECTOR_COLUMNS, export_c
+from scanvib.export.selfcheck import CheckResult, emulate, emulated_check, refuse
 
 GCC = shutil.which("gcc")
 #: Under CI (``CI`` set) a missing compiler fails these tests instead of skipping them:
@@ -111,8 +114,11 @@ def test_c_replays_the_python_vectors(exports: dict[str, Path], precision: str) 
         assert max_error(output) <= 1e-12  # the same operations in the same order
     else:
         estimate = manifest["float32_error_estimate"]
-        # The a-priori estimate explains the measured error and sits below the bound.
-        assert 0.1 * estimate < max_error(output) <= 3 * estimate < PRECISIONS[precision].tolerance
+        # The first-order rounding model bounds the measured error (within 50x: it explains
+        # it) and sits far below the bound.
+        tolerance = PRECISIONS[precision].tolerance
+        assert 0.02 * estimate < max_error(output) <= estimate <= 0.1 * tolerance
+    assert manifest["self_check"]["passed"] and manifest["self_check"]["method"] == "gcc"
 
 
 @needs_gcc
@@ -182,7 +188,7 @@ def test_cli_exports_other_designs_that_replay(
     out = tmp_path / "ctrl"
     assert main(["export-c", "--out", str(out), *argv]) == 0
     stdout = capsys.readouterr().out
-    assert "vectors" in stdout and "fault-flagged" in stdout
+    assert "vectors" in stdout and "fault-flagged" in stdout and "self-check: PASS" in stdout
     _, data = read_vectors(out / "vectors.csv")
     assert data[:, 6].sum() > 0 and data[:, 7].sum() > 0
     if (
@@ -269,7 +275,8 @@ def test_readme_and_manifest_document_the_export(exports: dict[str, Path]) -> No
         (["--sample-rate", "500"], "too low for the design: fastest closed-loop pole"),
         (["--alpha", "200", "--sample-rate", "402"], "the sampled loop is unstable"),
         (["--T", "0.01"], "unstable at any sample rate"),
-        (["--sample-rate", "1e12"], "controller.sample_rate = 1e+12 Hz"),  # the vector run's size
+        # the vector run's size (paper: ideal sensors, no encoder-resolution limit on the rate)
+        (["--preset", "paper", "--sample-rate", "1e12"], "controller.sample_rate = 1e+12 Hz"),
         (["--preset", "paper"], "continuous"),
     ],
 )
@@ -302,3 +309,126 @@ def test_a_rate_at_the_edge_warns_on_stderr(
         == 0
     )
     assert "warning: at 603 Hz one sample of computation delay" in capsys.readouterr().err
+
+
+#: β = 240 1/s, 1.5 times the paper's: the largest β (in steps of 20) the 1 kHz rule accepts.
+HIGH_BETA = 240.0
+RATE_DESIGNS = {
+    "paper": PRESETS["paper"],
+    "mems": PRESETS["mems"],
+    "high-beta": PRESETS["paper"].with_values("controller", beta=HIGH_BETA),
+}
+DIRECT32 = replace(PRECISIONS["float32"], delta=False)  # c = A_d c + B_d m, before issue 15
+
+
+def short(config: Config) -> Config:
+    """1 s of vectors: 1000 to 10000 of them, saturation and a fault included."""
+    return config.with_values("simulation", duration=1.0, window_start=0.2)
+
+
+@needs_gcc
+@pytest.mark.parametrize("rate", [1000.0, 2000.0, 4000.0, 10000.0])
+@pytest.mark.parametrize("name", list(RATE_DESIGNS))
+def test_float32_holds_its_bound_at_every_rate(tmp_path: Path, name: str, rate: float) -> None:
+    out = tmp_path / "ctrl"
+    _, v = export_c(short(RATE_DESIGNS[name]), out, sample_rate=rate, precision="float32")
+    code, output = replay(build(out), out / "vectors.csv")
+    assert code == 0 and output.startswith("PASS") and "mismatches 0" in output, output
+    assert v.summary["saturated"] > 0 and v.summary["fault_flagged"] > 0
+    manifest = json.loads((out / "manifest.json").read_text())
+    estimate, tolerance = manifest["float32_error_estimate"], PRECISIONS["float32"].tolerance
+    assert max_error(output) <= estimate <= 0.1 * tolerance
+    # The model is one the direct form (A_d rounded: its slow poles move by ε) breaks at
+    # every rate, by more than 4x: this test fails without the delta form.
+    direct = emulated_check(design_discrete(v.config), DIRECT32, v.data, v.offsets)
+    assert direct.max_error > 4 * estimate
+
+
+def _c_outputs(folder: Path, data: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """u of every row of ``data`` from the compiled step, exactly (C99 hex floats)."""
+    np.savetxt(folder / "inputs.txt", data[:, 1:5], fmt="%.17g")
+    (folder / "dump.c").write_text(
+        '#include <stdio.h>\n#include <stdlib.h>\n#include "scanvib_ctrl.h"\n'
+        "int main(int argc, char **argv) { double m[4]; scanvib_ctrl_state s;\n"
+        '  FILE *f = fopen(argv[1], "r"); (void)argc; scanvib_ctrl_init(&s);\n'
+        "  scanvib_ctrl_set_offsets(&s, (scanvib_real)strtod(argv[2], NULL),\n"
+        "                           (scanvib_real)strtod(argv[3], NULL));\n"
+        '  while (fscanf(f, "%lf %lf %lf %lf", m, m + 1, m + 2, m + 3) == 4)\n'
+        '    printf("%a\\n", (double)scanvib_ctrl_step(&s, (scanvib_real)m[0],\n'
+        "      (scanvib_real)m[1], (scanvib_real)m[2], (scanvib_real)m[3]));\n"
+        "  fclose(f); return 0; }\n"
+    )
+    exe = folder / "dump"
+    subprocess.run([GCC or "gcc", *STRICT, "-O2", "-o", str(exe), "dump.c", "scanvib_ctrl.c",
+                    "-lm"], cwd=folder, check=True)  # fmt: skip
+    args = [str(exe), "inputs.txt", *(repr(float(x)) for x in offsets)]
+    text = subprocess.run(args, cwd=folder, capture_output=True, text=True, check=True).stdout
+    return np.array([float.fromhex(x) for x in text.split()])
+
+
+@needs_gcc
+@pytest.mark.parametrize(
+    ("name", "precision", "rate"),
+    [("mems", "float32", 4000.0), ("rig", "float32", 1000.0), ("paper", "float64", 2000.0)],
+)
+def test_numpy_emulation_is_the_compiled_step(
+    tmp_path: Path, name: str, precision: str, rate: float
+) -> None:
+    base = PRESETS["mems"].with_values("controller", kind="rig") if name == "rig" else None
+    out = tmp_path / "ctrl"
+    _, v = export_c(short(base or RATE_DESIGNS[name]), out, sample_rate=rate,
+                    precision=precision)  # fmt: skip
+    design, prec = design_discrete(v.config), PRECISIONS[precision]
+    emulated = emulate(design, prec, v.data, v.offsets)
+    compiled = _c_outputs(out, v.data, v.offsets)
+    assert compiled.shape == emulated.u.shape and np.array_equal(compiled, emulated.u)
+    assert np.array_equal(emulated.fault, v.data[:, 6] != 0.0)
+    if precision == "float64":  # the C's double step is Python's
+        assert np.array_equal(emulated.u, v.data[:, 5])
+    else:  # float32: rounded outputs, yet within the bound of u_max
+        assert np.array_equal(emulated.u, emulated.u.astype(np.float32))
+        assert 0 < np.max(np.abs(emulated.u - v.data[:, 5])) <= 1e-3 * design.u_max
+
+
+def test_export_without_a_compiler_emulates_and_records_it(tmp_path: Path) -> None:
+    out = tmp_path / "ctrl"
+    _, v = export_c(short(PRESETS["mems"]), out, sample_rate=4000.0, precision="float32",
+                    compiler=None)  # fmt: skip
+    check = json.loads((out / "manifest.json").read_text())["self_check"]
+    assert check["method"] == "numpy float32 emulation" and check["passed"]
+    assert check["emulated_because"] == "no compiler asked for"
+    # The verdict is the error of the vectors, recomputed here from the emulated outputs.
+    design = design_discrete(v.config)
+    u = emulate(design, PRECISIONS["float32"], v.data, v.offsets).u
+    assert check["max_error"] == np.max(np.abs(u - v.data[:, 5])) / design.u_max
+    assert "numpy float32 emulation" in (out / "README.md").read_text()
+
+
+@pytest.mark.parametrize("compiler", [pytest.param("auto", marks=needs_gcc), None])
+def test_a_failing_self_check_is_one_line_exit_2_and_writes_nothing(
+    capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch, tmp_path: Path,
+    compiler: str | None,
+) -> None:  # fmt: skip
+    if compiler is None:
+        monkeypatch.setenv("PATH", "")  # no compiler on PATH: the emulation decides
+        monkeypatch.delenv("CC", raising=False)
+    # float32 errs by ~1e-5 of u_max: a bound of 1e-7 must refuse the export
+    monkeypatch.setitem(PRECISIONS, "float32", replace(PRECISIONS["float32"], tolerance=1e-7))
+    out = tmp_path / "new" / "ctrl"
+    argv = ["export-c", "--out", str(out), "--float32", "--sample-rate", "2000",
+            "--set", "simulation.duration=1", "--set", "simulation.window_start=0.2"]  # fmt: skip
+    assert main(argv) == 2
+    captured = capsys.readouterr()
+    assert captured.out == "" and captured.err.count("\n") == 1, captured.err
+    err = captured.err
+    assert "controller.sample_rate = 2000 Hz with precision = float32" in err
+    assert "misses its own test vectors" in err and "allowed: an error <= 1e-07" in err
+    assert ("numpy float32 emulation" in err) == (compiler is None)
+    assert not (tmp_path / "new").exists()
+
+
+def test_refuse_names_rate_precision_and_the_mismatch() -> None:
+    prec = PRECISIONS["float32"]
+    refuse(CheckResult("gcc", 1e-5, 0, True), prec, 4000.0)  # passed: no error
+    with pytest.raises(ParameterError, match=r"4000 Hz with precision = float32: .*1 fault flags"):
+        refuse(CheckResult("gcc", 1e-5, 1, False), prec, 4000.0)

@@ -7,16 +7,19 @@ b_t/m_t and c_t/m_t 0.2-2), the ``mems`` sensors, a test plan from
 the shortest duration it allows (about 13 s; short plans keep this test near
 a minute, ~5 s a draw on an idle core), played by the simulator and identified.
 
-The requirement is a coverage of at least 85 % per parameter. With 10 draws
-that is judged by a one-sided binomial test at the 5 % level: a count of
-covered draws that would have probability below 5 % if the coverage were
-85 % fails (the threshold is computed here from the binomial distribution,
-7 of 10; pooled over the five parameters, 38 of 50). Before the intervals
-were calibrated the drive ratios were covered in 20-30 % of the draws (the
-README's figures), which this test rejects. So that wide intervals cannot
-pass it, the median half-width of each parameter must also stay well inside
-the accuracy the identification is required to reach (half of the
-tolerances of ``tests/identify/test_pipeline.py``).
+The requirement is that each parameter's coverage is consistent with the
+95 % the intervals claim. With 10 draws that is judged by a one-sided
+binomial test at the 5 % level: a count of covered draws that would have
+probability below 5 % if the coverage were 95 % fails (the threshold is
+computed here from the binomial distribution, 8 of 10; pooled over the five
+plant parameters and the head accelerometer's gain γ = 1 + s_head, 54 of 60).
+Before the intervals were calibrated the drive ratios were covered in 20-30 %
+of the draws (the README's figures), and 18 of 30 intervals held the truth on
+the six cases of ``test_pipeline``: both are rejected at once. So that wide
+intervals cannot pass it, the median half-width of each parameter must also
+stay well inside the accuracy the identification is required to reach (half
+of the tolerances of ``tests/identify/test_pipeline.py``); for γ, which has no
+accuracy requirement, below 1 %, a third of the -3 % scale error it measures.
 
 ``bench/identify_coverage.py`` runs the same check on 60 draws.
 """
@@ -37,10 +40,11 @@ NAMES = ("bt_mt", "ct_mt", "ks_ms", "cs_ms", "d")
 DRAWS = 10
 SEED = 11
 LEVEL = 0.05
-REQUIRED = 0.85
+REQUIRED = 0.95
 #: Largest median relative half-width accepted: half of the accuracy tolerances of
 #: tests/identify/test_pipeline.py (relative to max(d, 0.1) for d).
-WIDEST = {"bt_mt": 0.025, "ct_mt": 0.025, "ks_ms": 0.01, "cs_ms": 0.075, "d": 0.1}
+WIDEST = {"bt_mt": 0.025, "ct_mt": 0.025, "ks_ms": 0.01, "cs_ms": 0.075, "d": 0.1,
+          "gain": 0.01}  # fmt: skip
 
 
 def plants(n: int, seed: int) -> list[tuple[dict[str, float], np.ndarray]]:
@@ -62,9 +66,11 @@ def least_covered(n: int) -> int:
 
 
 def test_the_binomial_threshold() -> None:
-    assert least_covered(10) == 7 and least_covered(50) == 38
+    assert least_covered(10) == 8 and least_covered(60) == 54
     # a coverage of 30 % (the drive ratios before calibration) is rejected at once
     assert stats.binom.cdf(round(0.3 * DRAWS), DRAWS, REQUIRED) < 1e-3
+    # and so is 18 of 30, what the uncalibrated intervals held on test_pipeline's cases
+    assert stats.binom.cdf(18, 30, REQUIRED) < 1e-3
 
 
 @pytest.fixture(scope="module")
@@ -80,12 +86,15 @@ def outcomes() -> list[dict[str, tuple[float, float, float]]]:
         rig = base.with_values("plant", **plant).with_values("sensors", seed=500 + i)
         result = identify([log_from_samples(play(rig, plan.t, plan.u).samples)], base)
         est = result.estimates
-        out.append({n: (plant[n], est[n].value, est[n].half_width) for n in NAMES})
+        row = {n: (plant[n], est[n].value, est[n].half_width) for n in NAMES}
+        gain = result.fit.gain  # γ = 1 + s_head: the head accelerometer's scale error
+        row["gain"] = (1.0 + rig.sensors.head_acc_scale, gain.value, gain.half_width)
+        out.append(row)
     return out
 
 
-@pytest.mark.parametrize("name", NAMES)
-def test_each_interval_covers_the_truth_at_least_85_percent(
+@pytest.mark.parametrize("name", [*NAMES, "gain"])
+def test_each_interval_covers_the_truth_as_a_95_percent_interval(
     name: str, outcomes: list[dict[str, tuple[float, float, float]]]
 ) -> None:
     covered = sum(abs(value - truth) <= half for truth, value, half in
@@ -99,4 +108,4 @@ def test_each_interval_covers_the_truth_at_least_85_percent(
 
 def test_pooled_coverage(outcomes: list[dict[str, tuple[float, float, float]]]) -> None:
     covered = sum(abs(v - t) <= h for o in outcomes for t, v, h in o.values())
-    assert covered >= least_covered(DRAWS * len(NAMES))
+    assert covered >= least_covered(DRAWS * len(outcomes[0]))

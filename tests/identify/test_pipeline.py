@@ -24,10 +24,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy import stats
 
 from scanvib.cli import main
 from scanvib.config.params import PRESETS, Config
-from scanvib.identify.base import IdentifyError
+from scanvib.identify.base import Z95, IdentifyError
 from scanvib.identify.drive import fit_drive
 from scanvib.identify.logs import Log, log_from_samples, read_log, write_log
 from scanvib.identify.pipeline import Identification, identify
@@ -101,7 +102,13 @@ def test_accuracy_on_mems_logs(case: int, tmp_path: Path) -> None:
     assert not check(found, plant)
     fit = result.fit
     assert fit.rms < 1.1 * fit.sigma_rel  # the residual is the sensor noise
-    assert 0.9 < fit.gain.value < 1.0  # the head accelerometer reads 3 % low
+    # The head accelerometer's gain γ = 1 + s_head (the preset's scale error, -3 %). A 95 %
+    # interval misses now and then, and test_coverage judges its rate over many draws; here one
+    # case is held to its interval widened to the 1 - 1e-4 level, which it misses by chance with
+    # probability 1e-4.
+    truth = 1.0 + PRESETS["mems"].sensors.head_acc_scale
+    widened = fit.gain.half_width * float(stats.norm.ppf(1.0 - 0.5e-4)) / Z95
+    assert abs(fit.gain.value - truth) <= widened, (fit.gain, truth)
     assert result.drive.delay == 0
 
 
@@ -179,9 +186,9 @@ def test_input_delay_is_found() -> None:
     assert drive.delay == 2
     assert drive.bt_mt.value == pytest.approx(0.6, rel=1e-3)
     assert drive.ct_mt.value == pytest.approx(1.2, rel=1e-3)
-    cal = drive.calibrations[0]
-    assert cal.drive_offset == pytest.approx(0.049 * 9.80665, abs=0.01)
-    assert cal.drive_scale == pytest.approx(0.03, abs=0.005)
+    cal, sensors = drive.calibrations[0], PRESETS["mems"].sensors  # the log's own sensors
+    assert cal.drive_offset == pytest.approx(sensors.drive_acc_bias, abs=0.01)
+    assert cal.drive_scale == pytest.approx(sensors.drive_acc_scale, abs=0.005)
 
 
 def test_logs_without_information_are_refused() -> None:

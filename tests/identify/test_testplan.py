@@ -3,20 +3,25 @@
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
+from scipy.signal import lfilter
 
-from scanvib.cli import _cmd_simulate, build_parser, main
+from scanvib.cli import main
 from scanvib.cli.parsing import parse_band
 from scanvib.config.params import PRESETS, SensorParams
 from scanvib.errors import ParameterError
 from scanvib.identify.logs import LOG_COLUMNS, read_log
 from scanvib.identify.testplan import TestPlan, make_plan, mls, predict_speed
+from scanvib.model.loop import COLUMNS
 from scanvib.sim.hybrid import SAMPLE_COLUMNS
+from scanvib.sim.metrics import compute_metrics
 from scanvib.sim.openloop import hold_resample, input_config, open_loop_design, play
+from scanvib.sim.simulate import simulate
 
 RIG = PRESETS["mems"].with_values("plant", bt_mt=0.9, ct_mt=0.4, ks_ms=3000.0, cs_ms=2.0, d=0.6)
 
@@ -72,6 +77,21 @@ def test_mls_is_maximal_and_balanced() -> None:
         assert seq.size == 2**order - 1 and seq.sum() == 2 ** (order - 1)
     with pytest.raises(ParameterError, match="PRBS order 4"):
         mls(4)
+
+
+@pytest.mark.parametrize("order", range(5, 12))
+def test_mls_has_the_two_valued_autocorrelation(order: int) -> None:
+    """A maximal-length sequence of period N = 2^n − 1 in ±1 has the circular
+    autocorrelation N at lag 0 and −1 at every other lag: checked exactly, in integers,
+    at every lag (a shorter period or a flipped bit breaks it)."""
+    bits = mls(order).astype(np.int64)
+    assert set(np.unique(bits)) == {0, 1}
+    s = 2 * bits - 1
+    n = 2**order - 1
+    lags = np.array([np.roll(s, k) for k in range(n)])  # row k: s shifted by k
+    expected = np.full(n, -1, dtype=np.int64)
+    expected[0] = n
+    np.testing.assert_array_equal(lags @ s, expected)
 
 
 @pytest.mark.parametrize(
@@ -143,6 +163,13 @@ def test_cli_testplan_simulate_open_loop_and_log(
     assert log_csv.read_text().splitlines()[0] == ",".join(LOG_COLUMNS)
     assert log.n == 14000 and log.rate == pytest.approx(1000.0)
     np.testing.assert_array_equal(log.u, np.loadtxt(plan_csv, delimiter=",", skiprows=1)[:, 1])
+    # The encoder logs Eq. (1) under the held plan input, integrated exactly here:
+    # v[k+1] = a v[k] + g u[k], a = e^{−c h}, g = (b/c)(1 − a), rounded to its resolution.
+    drive, resolution = PRESETS["mems"].plant, PRESETS["mems"].sensors.encoder_resolution
+    a = math.exp(-drive.ct_mt / log.rate)
+    exact = lfilter([0.0, drive.bt_mt / drive.ct_mt * (1.0 - a)], [1.0, -a], log.u)
+    assert np.max(np.abs(exact)) > 1000 * resolution  # the plan moves the drive
+    assert np.max(np.abs(log.drive_vel - exact)) <= 0.5 * resolution * (1 + 1e-9)
     # sensor readings, not true states: the offsets are in the log
     assert np.mean(log.drive_acc[:900]) == pytest.approx(0.49, abs=0.02)
     assert np.mean(log.head_acc[:900]) == pytest.approx(-0.49, abs=0.02)
@@ -174,15 +201,41 @@ def test_cli_simulate_refusals(
     assert not (tmp_path / "x.csv").exists()
 
 
-def test_plain_simulate_is_unchanged(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_plain_simulate_writes_the_library_run_and_the_exact_drive(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``simulate`` without --log/--input writes what the public simulator gives, and its
+    drive columns are Eq. (1) under the constant velocity-matched input, solved by hand."""
+    target = tmp_path / "a.csv"
     argv = ["simulate", "--controller", "passive", "--duration", "0.3", "--set",
-            "simulation.window_start=0.1", "--out"]  # fmt: skip
-    assert main([*argv, str(tmp_path / "a.csv")]) == 0
-    new_out = capsys.readouterr().out
-    args = build_parser().parse_args([*argv, str(tmp_path / "b.csv")])
-    assert _cmd_simulate(args) == 0
-    assert capsys.readouterr().out == new_out
-    assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
+            "simulation.window_start=0.1", "--out", str(target)]  # fmt: skip
+    assert main(argv) == 0
+    printed = json.loads(capsys.readouterr().out)
+    config = PRESETS["paper"].with_values("controller", kind="passive")
+    config = config.with_values("simulation", duration=0.3, window_start=0.1)
+    result = simulate(config)
+    lines = target.read_text().splitlines()
+    assert lines[0] == ",".join(COLUMNS)  # no fault column: a continuous run
+    data = np.loadtxt(target, delimiter=",", skiprows=1)
+    np.testing.assert_array_equal(data, result.data)  # %.17g round-trips every bit
+    metrics = compute_metrics(result)
+    assert printed.keys() == metrics.keys()
+    for key, value in metrics.items():  # None and NaN are null in JSON
+        want = None if value is None or not math.isfinite(value) else value
+        assert printed[key] == want, key
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.csv", "a.json"]
+    # Eq. (1) with u = (c_t/b_t)·V_d from rest: ẋ_t = V_d (1 − e^{−ct}),
+    # x_t = V_d (t − (1 − e^{−ct})/c), c = c_t/m_t (Table 2: 0.55 1/s); RK4 at 0.1 ms is
+    # exact to rounding here (a one-step lag would be 3e-6 m/s off).
+    c, v_d = config.plant.ct_mt, config.reference.speed
+    t = data[:, COLUMNS.index("t")]
+    np.testing.assert_allclose(data[:, COLUMNS.index("u")], c / config.plant.bt_mt * v_d,
+                               rtol=1e-15)  # fmt: skip
+    np.testing.assert_allclose(data[:, COLUMNS.index("drive_vel")],
+                               v_d * -np.expm1(-c * t), rtol=0, atol=1e-14)  # fmt: skip
+    np.testing.assert_allclose(data[:, COLUMNS.index("drive_pos")],
+                               v_d * (t + np.expm1(-c * t) / c), rtol=0, atol=1e-14)  # fmt: skip
+    assert t[-1] == pytest.approx(0.3) and data[-1, COLUMNS.index("drive_vel")] > 1e-3
 
 
 def test_cli_testplan_usage_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -2,12 +2,23 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+from typing import Any
+
+import numba
 import numpy as np
 import pytest
 
 from scanvib.config.params import Config
 from scanvib.model import loop
 from scanvib.model.plant import FRICTION_CODES
+
+
+def kernel_record(p: np.void) -> Any:
+    """The record as the kernels read it: numba's record, or for plain Python an attribute view."""
+    if not numba.config.DISABLE_JIT:
+        return p
+    return SimpleNamespace(**{name: p[name].item() for name in p.dtype.names})
 
 
 def odd_config() -> Config:
@@ -58,7 +69,7 @@ def test_kept_rows_are_every_nth_and_the_last(last: int, every: int) -> None:
 
 def test_an_output_row_puts_each_signal_under_its_column() -> None:
     config = odd_config()
-    p = loop.pack(config)
+    p = kernel_record(loop.pack(config))
     y = np.random.default_rng(5).normal(scale=0.2, size=loop.N_STATES)
     row = np.full(loop.N_OUT, np.nan)
     loop.output_row(1.25, y, p, row)
@@ -73,3 +84,68 @@ def test_an_output_row_puts_each_signal_under_its_column() -> None:
     pl = config.plant
     assert u == pytest.approx(y[loop.UC] + (y[loop.ATD] + pl.ct_mt * y[loop.VTD]) / pl.bt_mt)
     assert acc == pytest.approx(-pl.ct_mt * y[loop.V_T] + pl.bt_mt * u)
+
+
+def test_saved_rows_are_integer_indices() -> None:
+    rows = loop.saved_rows(7, 3)
+    assert rows.dtype == np.int64 and rows.tolist() == [0, 3, 6, 7]
+
+
+def deadzone_written_out(g: float, d: float) -> float:
+    return g - d if g > d else (g + d if g < -d else 0.0)
+
+
+@pytest.mark.parametrize("friction", ["deadzone", "coulomb", "viscous_coulomb", "linear"])
+def test_the_head_feels_the_strip_the_disturbance_and_its_friction_law(friction: str) -> None:
+    config = odd_config()
+    pl = config.plant
+    if friction == "linear":
+        config = config.with_values("plant", linear=True)
+    else:
+        config = config.with_values("plant", friction=friction)
+    p = kernel_record(loop.pack(config))
+    for rel_pos, rel_vel, drive_vel, dist in [(1e-4, 0.01, 0.03, 0.6), (-3e-4, -0.02, 0.01, -0.4),
+                                              (2e-4, 0.0, 0.0, 0.05)]:  # fmt: skip
+        applied = -pl.cs_ms * rel_vel - pl.ks_ms * rel_pos + dist  # Eq. (3) plus the surface
+        head_vel = drive_vel + rel_vel
+        if friction == "linear":
+            expected = applied
+        elif friction == "deadzone":
+            expected = deadzone_written_out(applied, pl.d)
+        elif abs(head_vel) < pl.stick_velocity:
+            expected = deadzone_written_out(applied, pl.friction_static)
+        else:
+            expected = applied - pl.friction_coulomb * np.sign(head_vel)
+            if friction == "viscous_coulomb":
+                expected -= pl.friction_viscous * head_vel
+        got = loop.head_own_acceleration(rel_pos, rel_vel, drive_vel, dist, p)
+        assert got == pytest.approx(expected, rel=1e-12, abs=1e-15), (rel_pos, rel_vel)
+
+
+@pytest.mark.parametrize("kind", ["paper", "passive"])
+@pytest.mark.parametrize("feedforward", [False, True])
+def test_rhs_is_the_closed_loop_written_out(kind: str, feedforward: bool) -> None:
+    config = odd_config().with_values("controller", kind=kind, feedforward=feedforward)
+    config = config.with_values("plant", linear=True)  # Eq. (5): f = g
+    pl, ct, ref = config.plant, config.controller, config.reference
+    p = kernel_record(loop.pack(config))
+    rng = np.random.default_rng(7)
+    for _ in range(5):
+        _x_t, v_t, xs, vs, q1, q2, u_c, v_td, a_td = y = rng.normal(scale=0.3, size=loop.N_STATES)
+        dy = np.full(loop.N_STATES, np.nan)
+        loop.rhs(y, p, dy)
+        u = u_c + ((a_td + pl.ct_mt * v_td) / pl.bt_mt if feedforward and kind != "passive" else 0)
+        acc = -pl.ct_mt * v_t + pl.bt_mt * u  # Eq. (1)
+        rel_acc = -pl.cs_ms * vs - pl.ks_ms * xs - acc  # Eqs. (2), (5)
+        err_acc = acc - ct.alpha * (q1 - q2) - a_td  # Eq. (12)
+        err_vel = v_t - ct.alpha * ct.T * q2 - v_td
+        du = -ct.beta * u_c - (ct.beta**2 * err_vel + 2 * ct.beta * err_acc) / pl.bt_mt
+        expected = [
+            v_t, acc, vs, rel_acc, rel_acc - q1 / ct.T, (q1 - q2) / ct.T,
+            0.0 if kind == "passive" else du, a_td,
+            ref.omega**2 * (ref.speed - v_td) - 2 * ref.xi * ref.omega * a_td,
+        ]  # fmt: skip
+        np.testing.assert_allclose(dy, expected, rtol=1e-11, atol=1e-12)
+        signals = loop.signals(y, p)
+        np.testing.assert_allclose(signals, [u, acc, rel_acc + acc, rel_acc, err_vel, err_acc],
+                                   rtol=1e-11, atol=1e-12)  # fmt: skip

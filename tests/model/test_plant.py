@@ -69,3 +69,13 @@ def test_karnopp_stick_and_slip() -> None:
 def test_drive_and_relative_acceleration() -> None:
     assert drive_acceleration(0.1, 2.0, 0.55, 0.3) == -0.3 * 0.1 + 0.55 * 2.0
     assert relative_acceleration(1.5, 0.25) == 1.25
+
+
+def test_the_stick_band_is_open_and_kinetic_friction_opposes_the_motion() -> None:
+    fs, fc, band = 0.9, 0.7, 1e-4
+    # At exactly |ẋ_s| = v_stick the head slips (the band is |ẋ_s| < v_stick).
+    assert friction_law(0.5, band, COULOMB, 0.0, fs, fc, 0.0, band) == 0.5 - fc
+    assert friction_law(0.5, -band, COULOMB, 0.0, fs, fc, 0.0, band) == 0.5 + fc
+    # A kinetic level of 0.3 against either direction: f = applied ∓ 0.3.
+    for vel, expected in [(0.02, 2.0 - 0.3), (-0.02, 2.0 + 0.3)]:
+        assert friction_law(2.0, vel, VISCOUS_COULOMB, 0.0, 1.0, 0.3, 0.0, band) == expected

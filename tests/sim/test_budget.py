@@ -57,7 +57,7 @@ def test_time_limit_names_the_estimate(monkeypatch: pytest.MonkeyPatch) -> None:
         ("paper", "simulation", {"duration": 1e9}, "simulation.duration"),
         ("paper", "simulation", {"dt": 1e-9}, "simulation.dt"),
         ("mems", "sensors", {"drive_acc_rate": 1e13}, "sensors.drive_acc_rate"),
-        ("mems", "controller", {"sample_rate": 1e9}, "controller.sample_rate"),
+        ("paper", "controller", {"sample_rate": 1e9}, "controller.sample_rate"),
     ],
 )
 def test_huge_runs_are_refused_at_once(

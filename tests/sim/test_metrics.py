@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 import pytest
 from hypothesis import given
@@ -17,6 +18,7 @@ from scanvib.sim.metrics import (
     METRIC_NAMES,
     N_ACC,
     N_METRICS,
+    SETTLING_BAND,
     MetricWindow,
     compute_metrics,
     detrended_peak_to_peak,
@@ -24,17 +26,22 @@ from scanvib.sim.metrics import (
     make_window,
     metric_window,
     metrics_add,
+    metrics_dict,
     metrics_finish,
     metrics_of_rows,
     metrics_reserve,
     metrics_start,
     new_hull,
+    rms,
     settling_time,
 )
 from scanvib.sim.simulate import SimulationResult
 
 POS = COLUMNS.index("rel_pos")
 PTP = METRIC_NAMES.index("rel_pos_pp_detrended")
+
+#: Pure-Python kernels (``NUMBA_DISABLE_JIT=1``, ``make mutation``) would take minutes here.
+slow_without_jit = pytest.mark.skipif(numba.config.DISABLE_JIT, reason="minutes without numba")
 
 
 def synthetic(config: Config, **columns: np.ndarray) -> SimulationResult:
@@ -203,6 +210,7 @@ def decaying_scan(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
     return t, x + 1e-7 * rng.standard_normal(n)
 
 
+@slow_without_jit
 def test_hull_of_a_long_decaying_oscillation_stays_small() -> None:
     t, x = decaying_scan(1_000_000, seed=1)
     ptp, n_up, n_lo, cap_up, cap_lo = stream(t, x, metric_window(1.0, t[-1], 1.0))
@@ -211,6 +219,7 @@ def test_hull_of_a_long_decaying_oscillation_stays_small() -> None:
     assert ptp == pytest.approx(reference_ptp(t, x), rel=1e-12)
 
 
+@slow_without_jit
 def test_metrics_of_5e6_rows_need_no_trajectory_scratch() -> None:
     # The old buffer held all 5e6 window points; the hull's capacity is the only
     # storage that can grow with n.
@@ -309,6 +318,7 @@ def test_adding_without_reserving_gives_nan_not_a_buffer_overrun(paper: Config) 
     assert math.isnan(out[PTP])
 
 
+@slow_without_jit  # simulate() itself needs the compiled kernels
 def test_finish_time_is_the_first_sample_past_the_line_or_at_rest_for_good() -> None:
     # An independent NumPy reading of the definition, on a step and on a raster job.
     from scanvib.config.params import PRESETS
@@ -332,3 +342,162 @@ def test_finish_time_is_the_first_sample_past_the_line_or_at_rest_for_good() -> 
     # A run too short to cover its line has not finished.
     short = simulate(step.with_values("simulation", duration=0.3, window_start=0.1))
     assert compute_metrics(short)["finish_time"] is None
+
+
+# ---------------------------------------------------------------- definitions at their edges
+
+
+def test_rms_is_the_root_mean_square() -> None:
+    assert rms(np.array([3.0, -4.0])) == math.sqrt(12.5)
+    assert rms(np.array([-2.0])) == 2.0  # one sample is its own RMS
+    assert math.isnan(rms(np.array([])))
+    # Integer samples are converted before squaring: 4e9² does not fit in int64.
+    assert rms([4_000_000_000, -4_000_000_000]) == 4e9
+
+
+def test_settling_band_edges_and_integer_samples() -> None:
+    t = np.array([0.0, 1.0, 2.0, 3.0])
+    # |v - target| equal to band·|target| is inside the band (≤).
+    assert settling_time(t, np.array([2.0, 1.5, 0.5, 1.5]), 1.0, 0.5) == 1.0
+    assert settling_time(t, np.array([2.0, 1.5, 0.4, 1.5]), 1.0, 0.5) == 3.0
+    assert settling_time([0, 1, 2], [3, 1, 1], 1.0, 0.1) == 1.0
+
+
+def test_metrics_dict_refuses_a_vector_of_another_length() -> None:
+    with pytest.raises(ValueError):
+        metrics_dict(np.zeros(N_METRICS - 1))
+    m = metrics_dict(np.r_[np.arange(N_METRICS - 1.0), np.nan])
+    assert m["finish_time"] is None and m["vib_peak"] == 1.0
+
+
+def test_detrended_ptp_sorts_samples_out_of_time_order() -> None:
+    t = np.array([0.0, 1.0, 2.0, 3.0, 4.0])
+    x = 0.5 * t + np.array([0.0, 1.0, 0.0, 1.0, 0.0])
+    expected = reference_ptp(t, x)
+    for order in ([4, 2, 0, 1, 3], [0, 2, 1, 3, 4], [0, 4, 3, 2, 1]):
+        assert detrended_peak_to_peak(t[order], x[order]) == pytest.approx(expected, rel=1e-12)
+    assert detrended_peak_to_peak([0, 1, 2, 3, 4], [0, 2, 1, 3, 2]) == pytest.approx(
+        reference_ptp(np.arange(5.0), np.array([0.0, 2.0, 1.0, 3.0, 2.0])), rel=1e-12
+    )
+
+
+def test_an_empty_window_divides_nothing_by_zero(paper: Config) -> None:
+    import warnings
+
+    result = noisy_rows(paper, 50, seed=4)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # 0/0 on NumPy floats would warn
+        out = metrics_of_rows(result.data, metric_window(5.0, 3.0, 0.1))
+    assert np.isnan(out[[0, 1, 8, 9]]).all()
+    # One row in the window: its own peak, RMS and error.
+    one = metrics_of_rows(result.data, metric_window(result.t[-1], result.t[-1], 0.1))
+    row = result.data[-1]
+    a, err = row[COLUMNS.index("rel_acc")], row[COLUMNS.index("drive_vel")] - row[
+        COLUMNS.index("ref_vel")
+    ]  # fmt: skip
+    assert one[1] == abs(a) and one[0] == pytest.approx(abs(a), rel=1e-15)
+    assert one[9] == pytest.approx(abs(err), rel=1e-15) and one[8] == pytest.approx(abs(a))
+
+
+def ramp_run(config: Config, t: np.ndarray, drive_pos: np.ndarray, drive_vel: np.ndarray):  # type: ignore[no-untyped-def]
+    return synthetic(config, t=t, drive_pos=drive_pos, drive_vel=drive_vel)
+
+
+def test_finish_time_of_a_step_is_the_first_row_at_the_line_length(paper: Config) -> None:
+    v = paper.reference.speed
+    t = np.linspace(0.0, 4.0, 41)
+    distance = v * 4.0 / 2.0  # D = V_d·t_end/2
+    assert metric_window(1.0, 4.0, v).distance == distance
+    x = np.minimum(v * t, 1.5 * distance)
+    x[12] = distance  # a row exactly at D finishes the scan (≥)
+    x[11] = distance - 1e-9
+    m = compute_metrics(ramp_run(paper, t, x, np.full(t.size, v)))
+    assert m["finish_time"] == t[12]
+    short = compute_metrics(ramp_run(paper, t, 0.2 * v * t, np.full(t.size, v)))
+    assert short["finish_time"] is None
+
+
+def test_finish_time_of_a_raster_job_is_the_first_row_at_rest_for_good(paper: Config) -> None:
+    sampled = paper.with_values("controller", sample_rate=1000.0)
+    raster = sampled.with_values("scan", pattern="raster")
+    v = raster.reference.speed
+    assert math.isnan(metric_window(1.0, 4.0, v, raster=True).distance)
+    t = np.linspace(0.0, 4.0, 41)
+    band = SETTLING_BAND * v  # at rest: |ẋ_t| ≤ 2 % V_d
+    vel = np.full(t.size, v)
+    vel[10:15] = 0.0  # a stop between lines: not the finish
+    vel[30:] = [band, 0.5 * band, -band, *([0.0] * 8)]  # at the band is at rest
+    x = np.cumsum(vel) * 0.1  # far past any step's line length
+    m = compute_metrics(ramp_run(raster, t, x, vel))
+    assert m["finish_time"] == t[30]
+    # Still moving at 3 % V_d (outside the band) on the last row: not finished.
+    vel[-1] = 1.5 * band
+    assert compute_metrics(ramp_run(raster, t, x, vel))["finish_time"] is None
+    # The same rows as a step scan finish when x_t reaches D instead.
+    step = compute_metrics(ramp_run(sampled, t, x, vel))
+    assert step["finish_time"] == t[np.flatnonzero(x >= v * 4.0 / 2.0)[0]]
+
+
+def test_metrics_of_a_single_row_run_use_its_time_as_the_end(paper: Config) -> None:
+    config = paper.with_values("simulation", window_start=0.0)
+    v = config.reference.speed
+    one = compute_metrics(ramp_run(config, np.array([2.0]), np.array([v]), np.array([v])))
+    assert one["finish_time"] == 2.0  # D = V_d·2/2 = V_d: reached
+    half = compute_metrics(ramp_run(config, np.array([2.0]), np.array([v / 2]), np.array([v])))
+    assert half["finish_time"] is None  # short of D = V_d (not of the window start's 0)
+    empty = SimulationResult(config=config, data=np.zeros((0, len(COLUMNS))))
+    assert math.isnan(compute_metrics(empty)["vib_rms"])  # type: ignore[arg-type]
+
+
+def test_a_sustained_speed_oscillation_in_the_tail_is_a_limit_cycle(paper: Config) -> None:
+    v, amp, freq = paper.reference.speed, 2e-3, 20.0  # 4 % of V_d, far above the 0.5 % floor
+    config = paper.with_values("simulation", window_start=1.0)
+    t = np.linspace(0.0, 4.0, 8001)  # 100 samples a period
+    err = amp * np.sin(2 * np.pi * freq * t)
+    m = compute_metrics(synthetic(config, t=t, drive_vel=v + err, ref_vel=np.full(t.size, v)))
+    assert m["limit_cycle"] == 1.0
+    assert m["limit_cycle_freq"] == pytest.approx(freq, rel=1e-3)
+    assert m["limit_cycle_amp"] == pytest.approx(amp, rel=1e-3)  # half its peak-to-peak
+    calm = compute_metrics(synthetic(config, t=t, drive_vel=v + 1e-3 * err, ref_vel=v + 0 * t))
+    assert calm["limit_cycle"] == 0.0 and calm["limit_cycle_amp"] is None  # below the floor
+
+
+def test_settling_time_of_a_run_at_speed_from_its_first_row_and_of_one_that_ends_outside(
+    paper: Config,
+) -> None:
+    v = paper.reference.speed
+    t = np.linspace(0.5, 3.0, 26)
+    at_speed = compute_metrics(synthetic(paper, t=t, drive_vel=np.full(t.size, v)))
+    assert at_speed["settling_time"] == 0.5  # the first row
+    leaving = np.full(t.size, v)
+    leaving[-1] = 1.1 * v  # outside the 2 % band on the last row
+    assert compute_metrics(synthetic(paper, t=t, drive_vel=leaving))["settling_time"] is None
+
+
+def test_the_accumulator_counts_rows_and_window_rows(paper: Config) -> None:
+    result = noisy_rows(paper, 40, seed=6)
+    win = metric_window(1.5, result.t[-1], 0.1)
+    acc, hull = np.empty(N_ACC), new_hull()
+    metrics_start(acc)
+    for row in result.data:
+        hull = metrics_reserve(acc, hull)
+        metrics_add(acc, row, win, hull)
+    assert acc[0] == 40 and acc[9] == np.sum(result.t >= 1.5)  # as metrics_add documents
+
+
+def test_detrended_ptp_of_many_shuffled_samples_equals_the_sorted_reference() -> None:
+    rng = np.random.default_rng(21)
+    t = rng.uniform(0.0, 1.0, 80)
+    rest = rng.permutation(np.delete(np.arange(80), t.argmin()))
+    earliest_first = np.r_[t.argmin(), rest]  # every later sample after the first, out of order
+    for x in (np.sqrt(t), -(t**2), np.sin(20 * t)):
+        expected = reference_ptp(np.sort(t), x[np.argsort(t)])
+        assert detrended_peak_to_peak(t, x) == pytest.approx(expected, rel=1e-9)
+        got = detrended_peak_to_peak(t[earliest_first], x[earliest_first])
+        assert got == pytest.approx(expected, rel=1e-9)
+    # Ties in t (time order, but equal times in any order of x): still the reference.
+    for _ in range(60):
+        tt = np.sort(rng.integers(0, 8, 30)).astype(float)
+        xx = rng.normal(size=tt.size)
+        assert detrended_peak_to_peak(tt, xx) == pytest.approx(reference_ptp(tt, xx), rel=1e-9)
+    assert detrended_peak_to_peak([1.0, 0.0], [0.0, 1.0]) == 0.0  # two points lie on their line

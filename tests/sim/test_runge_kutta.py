@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+from typing import Any
+
+import numba
 import numpy as np
 import pytest
 from numba import njit
@@ -11,6 +15,19 @@ from scanvib.config.params import PRESETS
 from scanvib.model.loop import N_STATES, initial_state, pack, rhs
 from scanvib.sim.preflight import rk4_gain
 from scanvib.sim.runge_kutta import RK4, ButcherTableau, rk_step, scratch, stability_polynomial
+
+#: The step as plain Python: ``py_func`` of the compiled kernel, or the function itself
+#: when numba is off (``NUMBA_DISABLE_JIT=1``, ``make mutation``).
+rk_step_py = getattr(rk_step, "py_func", rk_step)
+#: Steps of the textbook comparison: fewer as plain Python (the same rounding per step).
+TEXTBOOK_STEPS = 300 if numba.config.DISABLE_JIT else 20_000
+
+
+def kernel_record(p: np.void) -> Any:
+    """The record as the kernels read it: numba's record, or for plain Python an attribute view."""
+    if not numba.config.DISABLE_JIT:
+        return p
+    return SimpleNamespace(**{name: p[name].item() for name in p.dtype.names})
 
 
 def test_rk4_tableau_meets_the_order_conditions() -> None:
@@ -122,10 +139,10 @@ def _generic(y: np.ndarray, p, dt: float, n: int) -> None:  # type: ignore[no-un
     ids=["beta160", "beta5", "passive", "viscous"],
 )
 def test_generic_step_rounds_exactly_like_the_textbook_rk4(config) -> None:  # type: ignore[no-untyped-def]
-    p = pack(config)
-    a, b = initial_state(p), initial_state(p)
-    _textbook(a, p, 1e-4, 20_000)
-    _generic(b, p, 1e-4, 20_000)
+    a, b = initial_state(pack(config)), initial_state(pack(config))
+    p = kernel_record(pack(config))
+    _textbook(a, p, 1e-4, TEXTBOOK_STEPS)
+    _generic(b, p, 1e-4, TEXTBOOK_STEPS)
     assert a.tobytes() == b.tobytes()
 
 
@@ -143,8 +160,47 @@ def test_another_tableau_is_just_data() -> None:
     for n in (50, 100, 200):
         y, work = np.ones(1), np.zeros((3, 1))
         for _ in range(n):
-            rk_step.py_func(decay, y, 3.0, 1.0 / n, heun, work, np.inf, 1)
+            rk_step_py(decay, y, 3.0, 1.0 / n, heun, work, np.inf, 1)
         errors.append(abs(y[0] - np.exp(-3.0)))
     orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
     assert np.all((orders > 1.9) & (orders < 2.1)), orders
     np.testing.assert_allclose(stability_polynomial(heun), [1.0, 1.0, 0.5])
+
+
+def test_scratch_has_one_row_per_stage_and_one_for_the_stage_state() -> None:
+    assert scratch(RK4, 9).shape == (5, 9)
+    heun = ButcherTableau(np.array([[0.0, 0.0], [1.0, 0.0]]), np.ones(2), np.array([0.0, 1.0]), 2.0)
+    assert scratch(heun, 3).shape == (3, 3) and not scratch(heun, 3).any()
+
+
+def test_the_step_evaluates_f_once_per_stage_and_reuses_a_ready_k1() -> None:
+    calls: list[float] = []
+
+    def decay(y: np.ndarray, rate: float, dy: np.ndarray) -> None:
+        calls.append(float(y[0]))
+        dy[0] = -rate * y[0]
+
+    work = scratch(RK4, 1)
+    y = np.ones(1)
+    assert rk_step_py(decay, y, 2.0, 0.1, RK4, work, np.inf, 1) is True
+    assert calls == [1.0, 0.9, 0.91, 0.818]  # y + h·a_i·k at each stage, by hand
+    calls.clear()
+    work[0, 0] = -2.0 * 1.0  # f(y) at y = 1, as a caller would have it
+    y = np.ones(1)
+    rk_step_py(decay, y, 2.0, 0.1, RK4, work, np.inf, 1, k1_ready=True)
+    assert len(calls) == 3 and calls[0] == 0.9
+    assert y[0] == pytest.approx(np.polyval(stability_polynomial(RK4)[::-1], -0.2), rel=1e-15)
+
+
+def test_the_step_reports_states_past_the_bound_or_nan() -> None:
+    def constant(y: np.ndarray, slope: float, dy: np.ndarray) -> None:
+        dy[:] = slope
+
+    work = scratch(RK4, 2)
+    y = np.array([0.0, 0.5])
+    assert rk_step_py(constant, y, 1.0, 0.5, RK4, work, 1.0, 2) is True  # |y| = 1: at the bound
+    assert y.tolist() == [0.5, 1.0]
+    ok = rk_step_py(constant, y, 1.0, 0.5, RK4, work, 1.0, 2)
+    assert ok is False and y.tolist() == [1.0, 1.5]  # every state still advanced
+    y = np.array([0.0, 0.0])
+    assert rk_step_py(constant, y, np.nan, 0.5, RK4, work, np.inf, 2) is False

@@ -10,10 +10,12 @@ import csv
 import dataclasses
 import json
 import math
+import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
+from matplotlib.figure import Figure
 from scipy.optimize import brentq
 
 from cli_run import run
@@ -23,6 +25,7 @@ from scanvib.discrete.baselines import pi_design
 from scanvib.discrete.sampled import design_discrete
 from scanvib.sim.hybrid import run_design
 from scanvib.sim.metrics import compute_metrics
+from scanvib.sim.results import SimulationResult
 from scanvib.sim.simulate import simulate
 from scanvib.studies.compare import (
     METHODS,
@@ -34,7 +37,7 @@ from scanvib.studies.compare import (
     run_compare,
     scenarios,
 )
-from scanvib.studies.compare_report import FINISH_SLACK, recommended
+from scanvib.studies.compare_report import FINISH_SLACK, PLOT_POINTS, recommended
 from scanvib.suite import build_scenario, read_scenario, shipped_folder, suite_base
 
 #: The scenarios of the short CLI run (the raster job is run short in its own tests).
@@ -61,12 +64,76 @@ def short_raster(base: Config) -> Scenario:
     return build_scenario(dataclasses.replace(spec, overrides={"scan": scan}), base)
 
 
+def hand_rig() -> Config:
+    """The comparison's base rig as the module docstring of scanvib.studies.compare states
+    it, built by hand: the mems preset at 1 kHz with the causal hold (no computation delay)
+    and |u| <= 0.3; here with the 1.2 s runs of SHORT."""
+    rig = PRESETS["mems"].with_values("controller", sample_rate=1000.0, delay=False)
+    rig = rig.with_values("actuator", u_max=0.3)
+    return rig.with_values("simulation", duration=1.2, window_start=0.4)
+
+
+def hand_cell(scenario: str, method: str) -> Config:
+    """The configuration of a (scenario, method) cell of the short CLI run, built by hand:
+    the shipped scenario file's sections on :func:`hand_rig`, then the method's controller
+    (``paper``: Eq. (17), no feed-forward; ``passive``: velocity-matched input, α = 0 as
+    for every baseline)."""
+    config = hand_rig()
+    raw = tomllib.loads((shipped_folder() / f"{scenario}.toml").read_text())
+    assert {"mode_error", "nominal"}.isdisjoint(raw.pop("scenario"))  # the plant is the model
+    for section, values in raw.items():
+        config = config.with_values(section, **values)
+    if method == "paper":
+        return config.with_values("controller", kind="paper", feedforward=False)
+    assert method == "passive"
+    return config.with_values("controller", kind="passive", passive_input=None, alpha=0.0)
+
+
+#: Cells recomputed through the public simulator, outside the comparison's code.
+HAND_CELLS = (("rough", "paper"), ("flat", "passive"))
+
+
+@dataclasses.dataclass(frozen=True)
+class CompareRun:
+    """What one short ``scanvib compare`` run left: its folder and the figures it saved."""
+
+    out: Path
+    figures: dict[str, Figure]  #: by scenario name (the start of the top panel's title)
+
+
 @pytest.fixture(scope="module")
-def written(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The output folder of one short ``scanvib compare`` run."""
+def compare_run(tmp_path_factory: pytest.TempPathFactory) -> CompareRun:
+    """One short ``scanvib compare`` run, with every figure it saved captured."""
     out = tmp_path_factory.mktemp("compare") / "out"
-    assert main(["compare", *SHORT, "--out", str(out)]) == 0
-    return out
+    saved: list[Figure] = []
+    original = Figure.savefig
+
+    def capture(fig: Figure, *args: object, **kwargs: object) -> None:
+        saved.append(fig)
+        original(fig, *args, **kwargs)
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(Figure, "savefig", capture)
+        assert main(["compare", *SHORT, "--out", str(out)]) == 0
+    figures = {f.axes[0].get_title().split(":")[0]: f for f in saved}
+    assert len(figures) == len(saved)
+    return CompareRun(out, figures)
+
+
+@pytest.fixture(scope="module")
+def written(compare_run: CompareRun) -> Path:
+    """The output folder of one short ``scanvib compare`` run."""
+    return compare_run.out
+
+
+@pytest.fixture(scope="module")
+def hand_results() -> dict[tuple[str, str], SimulationResult]:
+    """:data:`HAND_CELLS` run by :func:`scanvib.sim.simulate.simulate`."""
+    return {cell: simulate(hand_cell(*cell)) for cell in HAND_CELLS}
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x))))
 
 
 def test_every_method_in_a_scenario_shares_seed_limits_and_rate() -> None:
@@ -130,7 +197,9 @@ def test_cli_writes_every_file(written: Path) -> None:
         assert f"- **{s}**" in report and f"![{s}:" in report
 
 
-def test_table_has_one_row_per_cell_and_matches_a_rerun(written: Path) -> None:
+def test_table_has_one_row_per_cell_and_matches_independent_runs(
+    written: Path, hand_results: dict[tuple[str, str], SimulationResult]
+) -> None:
     out = written
     rows = list(csv.DictReader((out / "comparison.csv").open()))
     pairs = [(r["scenario"], r["method"]) for r in rows]
@@ -142,13 +211,88 @@ def test_table_has_one_row_per_cell_and_matches_a_rerun(written: Path) -> None:
         assert r["status"] == "ok"
         for key in ("vib_rms", "vib_peak", "speed_error_max", "u_max", "vib_rms_end"):
             assert math.isfinite(float(r[key])), (r["scenario"], r["method"], key)
-    # Re-run one cell from scratch and recompute its metrics.
-    scenario = {s.name: s for s in scenarios(short_base())}["rough"]
-    cell = build_cell(scenario, "pi_ei")
-    expected = compute_metrics(run_design(cell.config, cell.design, cell.command))
-    row = next(r for r in rows if (r["scenario"], r["method"]) == ("rough", "pi_ei"))
-    for key, value in expected.items():
-        assert (float(row[key]) if row[key] else None) == value, key
+    # Cells recomputed from the configuration up, through the public simulator (not the
+    # comparison's cells, designs or batch), with the same seeds: every metric is the same.
+    finished = {}
+    for (scenario, method), result in hand_results.items():
+        row = next(r for r in rows if (r["scenario"], r["method"]) == (scenario, method))
+        expected = compute_metrics(result)
+        for key, value in expected.items():
+            assert (float(row[key]) if row[key] else None) == value, (scenario, method, key)
+        # ... and the main ones from their definitions (scanvib.sim.metrics, compare).
+        t, end = result.t, result.t[-1]
+        window, last = t >= 0.4, t >= 0.4 + 0.75 * (end - 0.4)
+        acc = result["rel_acc"]
+        # finished at the first output sample at which x_t reaches D = V_d·T/2 (if it does)
+        reached = result["drive_pos"] >= result.config.reference.speed * end / 2
+        by_hand = {
+            "vib_rms": _rms(acc[window]),
+            "vib_peak": float(np.max(np.abs(acc[window]))),
+            "vib_rms_end": _rms(acc[last]),
+            "u_max": float(np.max(np.abs(result["u"]))),
+            "speed_error_max": float(np.max(np.abs(result["drive_vel"] - result["ref_vel"]))),
+        }
+        assert (row["finish_time"] == "") == (not reached.any())  # passive lags: not in 1.2 s
+        if reached.any():
+            by_hand["finish_time"] = float(t[np.argmax(reached)])
+        for key, value in by_hand.items():
+            assert float(row[key]) == pytest.approx(value, rel=1e-12), (scenario, method, key)
+        finished[scenario, method] = bool(reached.any())
+    # Eq. (17) tracks V_d; the passive drive lags m_t/c_t ≈ 1.8 s: x_t(1.2 s) ≈ 0.016 m < D.
+    assert finished == {("rough", "paper"): True, ("flat", "passive"): False}
+
+
+def test_recommendation_is_the_rule_applied_to_the_table(written: Path) -> None:
+    """The rule of scanvib.studies.compare_report applied by hand to comparison.csv: among the
+    methods that finished within 10 % of the fastest, the lowest vib_rms wins; the quoted
+    ratios are the table's."""
+    rows = list(csv.DictReader((written / "comparison.csv").open()))
+    report = (written / "report.md").read_text()
+    for s in SCENARIOS:
+        mine = [r for r in rows if r["scenario"] == s and r["status"] == "ok"]
+        vib = {r["method"]: float(r["vib_rms"]) for r in mine}
+        fin = {r["method"]: float(r["finish_time"]) for r in mine if r["finish_time"]}
+        limit = 1.10 * min(fin.values())
+        ranked = sorted((m for m in fin if fin[m] <= limit), key=lambda m: vib[m])
+        pick, second = ranked[0], ranked[1]
+        line = next(x for x in report.splitlines() if x.startswith(f"- **{s}**"))
+        assert (
+            f": use `{pick}` (vib_rms {vib[pick]:.3g} m/s², finished at {fin[pick]:.3g} s)." in line
+        )
+        assert f"`{second}`, {vib[second] / vib[pick]:.3g}× the vibration." in line
+        if pick != "paper":
+            assert f"Eq. (17): {vib['paper'] / vib[pick]:.3g}× the vibration of `{pick}`" in line
+        assert vib[pick] < vib[second]  # no tie: the rule alone decides
+
+
+def test_overlays_show_every_run_of_the_table(
+    compare_run: CompareRun, hand_results: dict[tuple[str, str], SimulationResult]
+) -> None:
+    """Each overlay: x̃̈_s (top) and 1000·ẋ_t (bottom), one line per method in table order;
+    a recomputed cell's lines are its simulated series (decimated to <= 4000 rows)."""
+    rows = list(csv.DictReader((compare_run.out / "comparison.csv").open()))
+    assert sorted(compare_run.figures) == sorted(SCENARIOS)
+    for s in SCENARIOS:
+        fig = compare_run.figures[s]
+        acc_ax, vel_ax = fig.axes
+        assert acc_ax.get_xscale() == "linear" and vel_ax.get_xlabel() == "t  [s]"
+        for ax in (acc_ax, vel_ax):
+            assert [line.get_label() for line in ax.get_lines()] == list(METHODS)
+        peaks = {r["method"]: float(r["vib_peak"]) for r in rows if r["scenario"] == s}
+        for line in acc_ax.get_lines():
+            x, y = line.get_xdata(), line.get_ydata()
+            slow = line.get_label() == "passive_slow"  # twice the run, twice the window
+            assert x[0] == 0.0 and (2.4 if slow else 1.2) - 3e-3 <= x[-1] <= (2.4 if slow else 1.2)
+            inside = x >= (0.8 if slow else 0.4)
+            assert 0.0 < np.max(np.abs(y[inside])) <= peaks[line.get_label()]
+    for (s, method), result in hand_results.items():
+        k = max(1, result.t.size // PLOT_POINTS)
+        acc_ax, vel_ax = compare_run.figures[s].axes
+        acc = next(x for x in acc_ax.get_lines() if x.get_label() == method)
+        vel = next(x for x in vel_ax.get_lines() if x.get_label() == method)
+        np.testing.assert_array_equal(acc.get_xdata(), result.t[::k])
+        np.testing.assert_array_equal(acc.get_ydata(), result["rel_acc"][::k])
+        np.testing.assert_array_equal(vel.get_ydata(), 1e3 * result["drive_vel"][::k])
 
 
 def _passive_finish(distance: float, speed: float, tau: float) -> float:

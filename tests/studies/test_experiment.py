@@ -20,6 +20,7 @@ from scanvib.cli.common import config_from_args
 from scanvib.config.sources import build
 from scanvib.rig.surface import disturbance_table
 from scanvib.sim.metrics import METRIC_NAMES, NONE_WHEN_NAN, compute_metrics
+from scanvib.sim.results import SimulationResult
 from scanvib.studies.experiment import (
     EXPERIMENT_DEFAULTS,
     PAIRS,
@@ -70,6 +71,89 @@ def test_short_study_gives_finite_metrics(exp) -> None:  # type: ignore[no-untyp
             assert value is not None and math.isfinite(value), (run_.name, key, value)
     assert len(exp.seeds) == 2
     assert all(math.isfinite(v) for row in exp.seeds for v in row.values())
+
+
+def by_definition(result: SimulationResult) -> dict[str, float]:
+    """The metrics of a run from their definitions (scanvib.sim.metrics, extra_metrics)."""
+    cfg = result.config
+    t, u, vel, acc = result.t, result["u"], result["drive_vel"], result["rel_acc"]
+    start, end, speed = cfg.simulation.window_start, t[-1], cfg.reference.speed
+    w = t >= start
+    tail = t >= start + (2.0 / 3.0) * (end - start)
+    err = vel - result["ref_vel"]
+    line = np.polyfit(t[w], result["rel_pos"][w], 1)
+    return {
+        "vib_rms": np.sqrt(np.mean(acc[w] ** 2)),
+        "vib_peak": np.max(np.abs(acc[w])),
+        "vib_rms_tail": np.sqrt(np.mean(acc[tail] ** 2)),
+        "rel_pos_pp_detrended": np.ptp(result["rel_pos"][w] - np.polyval(line, t[w])),
+        "speed_error_final": vel[-1] - speed,
+        "speed_error_max": np.max(np.abs(err)),
+        "speed_error_rms": np.sqrt(np.mean(err[w] ** 2)),
+        "u_max": np.max(np.abs(u)),
+        "u_energy": np.trapezoid(u**2, t),
+        "u_std": np.std(u[w]),
+        "saturated_fraction": np.mean(np.abs(u) >= cfg.actuator.u_max),
+        "speed_error_mean": np.mean(vel[w]) - speed,
+        "speed_std": np.std(vel[w]),
+    }
+
+
+def test_reported_metrics_follow_their_definitions(exp) -> None:  # type: ignore[no-untyped-def]
+    for run_ in exp.runs:
+        expected = by_definition(exp.results[run_.name])
+        for key, value in expected.items():
+            reported = exp.metrics[run_.name][key]
+            assert reported == pytest.approx(value, rel=1e-9, abs=1e-15), (run_.name, key)
+    # the scan window holds a vibration the passive head does feel on the plate
+    assert exp.metrics["passive"]["vib_rms"] > 1e-3
+    assert exp.metrics["controlled"]["saturated_fraction"] > 0.0  # u_max = 0.3 acts
+
+
+def test_runs_are_what_their_names_say(exp) -> None:  # type: ignore[no-untyped-def]
+    """Each run rebuilt from the base as the module docstring describes it, through simulate."""
+    from scanvib.sim.simulate import simulate
+
+    b = exp.base
+    ideal = {"enabled": False}  # perfect readings (the stuck check is then off too)
+    configs = {
+        "controlled": b.with_values("controller", kind="paper"),
+        "passive": b.with_values("controller", kind="passive"),
+        "controlled_ideal": b.with_values("sensors", **ideal),
+        "passive_ideal": b.with_values("sensors", **ideal).with_values(
+            "controller", kind="passive"
+        ),
+        "controlled_unsaturated": b.with_values("actuator", u_max=math.inf),
+        "controlled_flat": b.with_values("surface", profile="none"),
+        "passive_flat": b.with_values("surface", profile="none").with_values(
+            "controller", kind="passive"
+        ),
+    }
+    assert set(configs) == set(exp.results)
+    for name, config in configs.items():
+        np.testing.assert_array_equal(simulate(config).data, exp.results[name].data, name)
+
+
+def test_seed_spread_rows_are_consistent_and_reproducible(exp) -> None:  # type: ignore[no-untyped-def]
+    b = exp.base
+    for k, row in enumerate(exp.seeds):
+        assert (row["surface_seed"], row["sensor_seed"]) == (b.surface.seed + k, b.sensors.seed + k)
+        vp, vc, vi = row["vib_passive"], row["vib_controlled"], row["vib_controlled_ideal"]
+        assert row["db_mems"] == pytest.approx(20.0 * math.log10(vp / vc), rel=1e-12)
+        assert row["db_ideal"] == pytest.approx(20.0 * math.log10(vp / vi), rel=1e-12)
+    first = exp.seeds[0]
+    for key, name in (("vib_passive", "passive"), ("vib_controlled", "controlled"),
+                      ("vib_controlled_ideal", "controlled_ideal")):  # fmt: skip
+        assert first[key] == exp.metrics[name]["vib_rms"], key
+    # another plate and sensor seed changes every vibration figure ...
+    for key in ("vib_passive", "vib_controlled", "vib_controlled_ideal"):
+        assert abs(exp.seeds[1][key] / first[key] - 1.0) > 1e-6, key
+    # ... the same seeds reproduce them, and plate k is the base with its seeds + k
+    again = run_experiment(b, seeds=2)
+    assert again.seeds == exp.seeds and again.metrics == exp.metrics
+    shifted = b.with_values("surface", seed=b.surface.seed + 1)
+    shifted = shifted.with_values("sensors", seed=b.sensors.seed + 1)
+    assert run_experiment(shifted, seeds=1).seeds == [exp.seeds[1]]
 
 
 def test_passive_input_is_the_velocity_matched_input(exp) -> None:  # type: ignore[no-untyped-def]

@@ -6,7 +6,7 @@ import argparse
 from collections.abc import Callable
 from typing import Any
 
-from scanvib.cli import rig, runs, studies
+from scanvib.cli import rig, runs, studies, ui
 from scanvib.cli.common import Parser, add_parameter_flags
 from scanvib.version import __version__
 
@@ -230,4 +230,14 @@ def build_parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     p.add_argument("--columns", action="append", default=[], metavar="NAME=CSVNAME",
                    help="map a log column to a header (repeatable)")  # fmt: skip
+    p = command(
+        "ui",
+        ui.cmd_ui,
+        "the design page in the browser, on 127.0.0.1 only (default rig: the long-scan "
+        "suite's: mems, 1 kHz, |u| <= 0.3); Ctrl-C stops it",
+        preset="mems",
+    )
+    p.add_argument("--port", type=int, default=ui.DEFAULT_PORT, metavar="P",
+                   help=f"port on 127.0.0.1 (default {ui.DEFAULT_PORT})")  # fmt: skip
+    p.add_argument("--no-browser", action="store_true", help="do not open the browser")
     return parser

@@ -116,8 +116,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def cmd_export_c(args: argparse.Namespace) -> int:
+    import json
+
     from scanvib.cli.parsing import parse_sample_rate
-    from scanvib.export.c import export_c
+    from scanvib.export.c import MANIFEST, export_c
 
     config = config_from_args(args)
     outputs_for(args, config).folder("--out", args.out)
@@ -132,6 +134,10 @@ def cmd_export_c(args: argparse.Namespace) -> int:
     print(f"wrote {len(written)} files to {args.out} ({args.precision}, "
           f"{vectors.config.controller.sample_rate:g} Hz): {n['samples']} vectors, "
           f"{n['saturated']} saturated, {n['fault_flagged']} fault-flagged")  # fmt: skip
-    print(f"check: cd {args.out} && cc -std=c99 -O2 -o test_vectors test_vectors.c "
-          "scanvib_ctrl.c -lm && ./test_vectors vectors.csv")  # fmt: skip
+    manifest = next(path for path in written if path.name == MANIFEST)
+    check = json.loads(manifest.read_text(encoding="utf-8"))["self_check"]
+    how = check["method"] + (f", {check['emulated_because']}" if check["emulated_because"] else "")
+    print(f"self-check: PASS, max error {check['max_error']:.3g} ({how}); again: cd {args.out} "
+          "&& cc -std=c99 -O2 -o test_vectors test_vectors.c scanvib_ctrl.c -lm && "
+          "./test_vectors vectors.csv")  # fmt: skip
     return 0

@@ -314,6 +314,7 @@ class Config:
                 f"allowed: faults.start < {duration:g} s"
             )
         if self.controller.sample_rate > 0:
+            self._check_encoder()
             return
         if self.controller.kind == "rig":
             raise ParameterError(
@@ -336,6 +337,24 @@ class Config:
                     f"{key} = {value!r} needs a sampled controller; "
                     "allowed: controller.sample_rate > 0 (e.g. 1000)"
                 )
+
+    def _check_encoder(self) -> None:
+        """Refuse an encoder whose every count step is a spike to the fault monitor.
+
+        The monitor flags a speed reading that moves more than
+        ``spike_threshold / sample_rate`` from the last good one (an acceleration
+        of ``spike_threshold`` for one sample), so an encoder count at least that
+        coarse would keep the controller in its fault fallback.
+        """
+        c, s = self.controller, self.sensors
+        reach = c.spike_threshold / c.sample_rate
+        if s.enabled and s.encoder_resolution >= reach:
+            raise ParameterError(
+                f"sensors.encoder_resolution = {s.encoder_resolution:g} m/s is too coarse for "
+                f"the fault monitor: one count step is a spike at controller.spike_threshold = "
+                f"{c.spike_threshold:g} m/s^2 and controller.sample_rate = {c.sample_rate:g} Hz; "
+                f"allowed: < spike_threshold / sample_rate = {reach:g} m/s"
+            )
 
     def to_dict(self) -> dict[str, dict[str, Any]]:
         """Nested dict ``{section: {key: value}}`` (TOML/JSON ready)."""

@@ -161,7 +161,10 @@ def new_state(design: DiscreteDesign | DesignRecord) -> ControllerState:
     """
     c = np.zeros(N_CTRL)
     c[CU] = design.initial_u
-    return ControllerState(c, np.zeros(1, HEALTH_DTYPE), np.zeros(2), np.zeros(N_CTRL + N_MEAS))
+    health = np.zeros(1, HEALTH_DTYPE)
+    if numba.config.DISABLE_JIT:  # plain Python (make mutation) reads its fields as attributes
+        health = health.view(np.recarray)
+    return ControllerState(c, health, np.zeros(2), np.zeros(N_CTRL + N_MEAS))
 
 
 @njit(cache=True)
@@ -365,7 +368,10 @@ def _compiled_entry(dispatcher: Any, *args: Any) -> Callable[..., Any]:
     Calling it skips numba's type resolution of the arguments (most of the
     cost of a call with records); it must then be called with arguments of
     exactly these types. Compiles, or loads from the cache, when needed.
+    With numba off (``NUMBA_DISABLE_JIT=1``) it is the plain function.
     """
+    if numba.config.DISABLE_JIT:
+        return dispatcher  # type: ignore[no-any-return]
     return dispatcher.compile(tuple(numba.typeof(a) for a in args))
 
 

@@ -9,6 +9,13 @@ Saturation must be in the vectors: with ``actuator.u_max = inf`` the export sets
 to half the test run's peak |u| (2 digits) and says so; a finite u_max the run does not
 reach scales the test run's speed command (an input, not a design constant) up.
 
+Before it reports success the export replays its own vectors through its C
+(:func:`scanvib.export.selfcheck.self_check`: compiled where a C compiler is found, else
+emulated in NumPy) in a temporary folder; if they miss the precision's bound nothing is
+written and a one-line ParameterError names the rate and precision. float32 updates the
+state in delta form with compensation (:mod:`scanvib.export.templates`), which holds its
+bound at every sample rate the rule below accepts (measured 1 kHz to 1 MHz: ≤ 2e-5 of u_max).
+
 Sample-rate rule: the one of the simulator,
 :func:`scanvib.discrete.sample_rate.check_sample_rate` (ω_max·h
 ≤ 0.6 and the sampled loop's spectral radius < 1; the paper's ω_max = 368 rad/s needs f_s ≥
@@ -35,6 +42,7 @@ from scanvib.discrete.sample_rate import check_sample_rate
 from scanvib.discrete.sampled import DiscreteDesign, design_discrete
 from scanvib.errors import OutputError, ParameterError
 from scanvib.export import templates as tpl
+from scanvib.export.selfcheck import refuse, self_check
 from scanvib.export.templates import Precision
 from scanvib.io.files import csv_text, prepare_dir, provenance, write_json, write_text
 from scanvib.rig import sensors
@@ -61,10 +69,11 @@ __all__ = [
     "vectors_text",
 ]
 
-#: float64: 1e-9 of |u| (floor 1e-3 u_max); float32: 1e-3 of u_max (see float32_estimate).
+#: float64: 1e-9 of |u| (floor 1e-3 u_max); float32: 1e-3 of u_max (see float32_estimate),
+#: its state updated in delta form with compensation.
 PRECISIONS = {
     "float64": Precision("float64", "double", 1e-9, 1e-3),
-    "float32": Precision("float32", "float", 1e-3, 1.0),
+    "float32": Precision("float32", "float", 1e-3, 1.0, delta=True),
 }
 VECTORS, README, MANIFEST = "vectors.csv", "README.md", "manifest.json"
 VECTOR_COLUMNS = (*SAMPLE_COLUMNS, "fault", "saturated")
@@ -203,8 +212,9 @@ def export_c(
     sample_rate: float | None = None,
     precision: str = "float64",
     warn: Callable[[str], None] | None = None,
+    compiler: str | None = "auto",
 ) -> tuple[list[Path], Vectors]:
-    """Check the inputs, make the vectors, then write every file of the export.
+    """Check the inputs, make the vectors, check the C on them, then write every file.
 
     Writes ``scanvib_ctrl.h``, ``scanvib_ctrl.c``, ``test_vectors.c``,
     ``vectors.csv``, ``README.md`` and ``manifest.json`` into ``out``.
@@ -221,6 +231,9 @@ def export_c(
         The C type of every signal and constant.
     warn : callable, optional
         Receives the sample-rate warning, if any.
+    compiler : str or None
+        C compiler of the self-check: ``"auto"`` (``$CC``, gcc, cc or clang, the first
+        found), a name or path, or None: emulate the C in NumPy.
 
     Returns
     -------
@@ -231,7 +244,9 @@ def export_c(
     ScanvibError
         ParameterError (bad or too low sample rate, naming
         ``controller.sample_rate``), OutputError (folder not writable), both
-        before anything is written; SimulationError if the vector run diverges.
+        before anything is written; SimulationError if the vector run diverges;
+        ParameterError naming ``controller.sample_rate`` and ``precision`` if the C
+        misses its own vectors (nothing is written).
 
     Examples
     --------
@@ -270,6 +285,18 @@ def export_c(
             "u_floor": tpl.literal(prec.floor * design.u_max, False)}  # fmt: skip
     texts = tpl.render_c(design, prec, info)
     texts[VECTORS] = vectors_text(v, ident)
+    check, why = self_check(texts, design, prec, (VECTORS, v.data, v.offsets), compiler)
+    estimate = float(float32_estimate(v, design))
+    refuse(check, prec, rate)
+    if prec.delta and estimate > prec.tolerance and warn is not None:
+        warn(f"the a-priori float32 error {estimate:.3g} of u_max (a first-order rounding "
+             f"model, all roundings of one sign) is over the bound {prec.tolerance:g}; the "
+             f"vectors pass with {check.max_error:.3g}")  # fmt: skip
+    info["estimate"] = f"{estimate:.2g}"
+    info["self_check"] = (
+        f"{check.method}{f' ({why})' if why else ''}: max error {check.max_error:.3g}, "
+        f"fault-flag mismatches {check.mismatches}"
+    )
     texts[README] = render_readme(v, design, prec, info, rate_check)
     folder = prepare_dir(out)
     written = [write_text(folder / name, text) for name, text in texts.items()]
@@ -278,7 +305,9 @@ def export_c(
         sample_rate_hz=rate, tolerance=prec.tolerance, u_floor=prec.floor * design.u_max,
         error_definition=tpl.ERROR_DEFINITION, sample_rate_check=rate_check,
         vectors=v.summary, vector_scenario=v.scenario.to_dict(), notes=list(v.notes),
-        float32_error_estimate=float(float32_estimate(v, design)), multiply_adds=tpl.MULTIPLY_ADDS,
+        float32_error_estimate=estimate, multiply_adds=tpl.MULTIPLY_ADDS,
+        state_update="delta form, compensated" if prec.delta else "A_d c + B_d m",
+        self_check={**check.to_dict(), "emulated_because": why},
         sha256={name: hashlib.sha256(text.encode()).hexdigest() for name, text in texts.items()},
     )  # fmt: skip
     written.append(write_json(folder / MANIFEST, manifest))
@@ -286,10 +315,28 @@ def export_c(
 
 
 def float32_estimate(v: Vectors, d: DiscreteDesign) -> float:
-    """A-priori float32 error of u / u_max: ε (β/b_t) max|V_cmd| / (1 − λ_slow) / u_max (README)."""
-    lam = np.abs(np.linalg.eigvals(d.Ad))
-    gain = 2.0**-24 * v.config.controller.beta / v.config.plant.bt_mt / d.u_max
-    return gain * np.max(np.abs(v.data[:, 4])) / (1.0 - np.max(lam[lam < 1.0 - 1e-12]))
+    """A-priori float32 error of u / u_max of the delta form, a first-order rounding model.
+
+    Every rounding of a step errs by ε = 2⁻²⁴ of its term: the readings, the constants,
+    the products of the increment (|A_d − I| |c| + |B_d| |m|) and of the output row. The
+    increment errors, all of one sign, run through the state recursion of A_d along the
+    vector run (its float64 states c[k]); the estimate is the largest error of u they and
+    the output row's make, over u_max. The compensated update stores c to ~ε², so its
+    rounding is left out; A_d's own (direct form: ε/(1 − λ) at a slow pole λ, growing
+    with the sample rate) is gone with A_d − I.
+    """
+    eps = 2.0**-24
+    ctrl = Controller(d)
+    ctrl.offsets[:] = v.offsets
+    c = np.abs(ctrl.trace(v.data[:, 1:5]).c)
+    m = np.abs(np.nan_to_num(v.data[:, 1:5], nan=0.0, posinf=0.0, neginf=0.0))
+    inject = eps * (c @ np.abs(d.Ad - np.eye(d.Ad.shape[0])).T + m @ np.abs(d.Bd).T)
+    direct = eps * (c @ np.abs(d.Cu) + m @ np.abs(d.Du))
+    cu, err, worst = np.abs(d.Cu), np.zeros(d.Ad.shape[0]), 0.0
+    for k in range(c.shape[0]):
+        worst = max(worst, direct[k] + float(cu @ np.abs(err)))
+        err = d.Ad @ err + inject[k]
+    return worst / d.u_max
 
 
 EXAMPLE = """\
@@ -320,17 +367,22 @@ def render_readme(
     v: Vectors, design: DiscreteDesign, prec: Precision, info: dict[str, str],
     check: dict[str, Any],
 ) -> str:  # fmt: skip
-    """``README.md``: the design, units, call order, timing, an interrupt, verification."""
+    """``README.md``: the design, units, call order, timing, an interrupt, verification
+    (``info``: version, design_id, bt_mt; estimate, self_check as text)."""
     c, a, r, s = v.config.controller, v.config.actuator, v.config.reference, v.summary
     f, h, on = v.scenario.faults, design.period, ("off", "on")
+    adds = f" and {tpl.COMPENSATED_ADDS} adds (the compensated update)" if prec.delta else ""
+    fast = " and reorders the compensated sum" if prec.delta else ""
     bits = {
         "float64": "Double precision does Python's operations in Python's order: the outputs "
         "agree to the last bit (FMA contraction off: `-ffp-contract=off`, gcc's `-std=c99` "
         "default).",
-        "float32": "Single precision: rounding A_d to 24 bits sets the error. The DC gains "
-        "∓β/b_t from ẋ_t and v_td to u cancel, and rounding moves the slowest pole λ of A_d "
-        "by ε = 6e-8, so |du|/u_max ≈ ε (β/b_t) max|V_cmd| / (1 − λ) / u_max = "
-        f"{float32_estimate(v, design):.2g} here; the bound is {prec.tolerance:g} of u_max.",
+        "float32": "Single precision, in delta form: c[k+1] = c[k] + ((A_d − I) c[k] + "
+        "B_d m[k]), A_d − I stored and the sum compensated (Kahan; `c_low` in the state). "
+        "A_d itself would round its slowest pole λ to 24 bits, an error ε/(1 − λ) that "
+        "grows with the sample rate. What is left is the rounding of readings, constants "
+        "and products (ε = 6e-8 each): a first-order model gives "
+        f"{info['estimate']} of u_max here; the bound is {prec.tolerance:g} of u_max.",
     }[prec.name]
     return f"""# scanvib sampled controller in C ({prec.name})
 
@@ -355,7 +407,7 @@ designed in). (4) `scanvib_ctrl_fault(&s)` is 1 while the fallback runs (estimat
 held, u = velocity-matched feed-forward of the reference) until {c.recover_samples} healthy
 samples in a row. (5) `scanvib_ctrl_reset(&s)` before a new scan (keeps the offsets).
 
-**Timing.** A step is {tpl.MULTIPLY_ADDS} multiply-adds, ~16 compares, 5 `isfinite`, 3 `fabs`
+**Timing.** A step is {tpl.MULTIPLY_ADDS} multiply-adds{adds}, ~16 compares, 5 `isfinite`, 3 `fabs`
 whatever the data, no allocation; `./test_vectors vectors.csv 1000` prints its cost on the
 machine that runs it. Fastest closed-loop pole × h = {check["max_pole_times_h"]:.3g} (limit
 {check["limit"]}); sampled-loop spectral radius {check["spectral_radius"]:.6f}, with one more
@@ -365,7 +417,7 @@ sample of delay {check["spectral_radius_one_more_delay"]:.6f}.
 
 {EXAMPLE}
 
-**Verify** with any C99 compiler (not with `-ffast-math`, which breaks the NaN checks):
+**Verify** with any C99 compiler (not with `-ffast-math`, which breaks the NaN checks{fast}):
 
     cc -std=c99 -O2 -o test_vectors test_vectors.c scanvib_ctrl.c -lm
     ./test_vectors vectors.csv
@@ -374,5 +426,6 @@ PASS (exit 0): every u of the {s["samples"]} vectors is within {prec.tolerance:g
 error {tpl.ERROR_DEFINITION}, u_floor = {prec.floor:g} u_max, and every fault flag matches. The
 vectors are a closed-loop run with MEMS sensor noise, a `{v.scenario.surface.profile}` plate,
 saturation ({s["saturated"]} samples at ±u_max) and a `{f.kind}` fault on `{f.signal}` at
-{f.start:g} s ({s["fault_flagged"]} samples in fallback). {bits}
+{f.start:g} s ({s["fault_flagged"]} samples in fallback). {bits} `scanvib export-c` ran
+this check before it wrote these files: {info["self_check"]}.
 """

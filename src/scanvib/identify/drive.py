@@ -101,9 +101,12 @@ def fit_drive(logs: list[Log]) -> DriveFit:
         X = np.column_stack([-log.drive_vel, u_prev, np.ones(log.n)])
         coef, coef_se, _ = ols(X, log.drive_acc)
         scale = float(coef[1] / bt - 1.0)
+        # s = b_acc/b_t - 1: the accelerometer fit and the encoder fit see independent noise.
+        scale_se = float(np.hypot(coef_se[1] / bt, coef[1] * se[1] / bt**2))
         still = standstill(log)
         head_offset = float(np.mean(log.head_acc[still])) if still.any() else 0.0
-        calibrations.append(Calibration(float(coef[2]), head_offset, scale, int(still.sum())))
+        calibrations.append(Calibration(float(coef[2]), head_offset, scale, int(still.sum()),
+                                        scale_se))  # fmt: skip
         acc_fit = {"ct_mt_acc": float(coef[0]), "bt_mt_acc": float(coef[1]),
                    "offset": float(coef[2]), "bt_mt_acc_se": float(coef_se[1])}  # fmt: skip
     method = "integral of Eq. (1) on the encoder, least squares"

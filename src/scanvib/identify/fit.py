@@ -44,8 +44,17 @@ plain s²(JᵀJ)⁻¹, even with the effective-sample correction of
 and c_t/m_t several times (on 60 seeded synthetic rigs its 95 % intervals
 held the truth in 30 % and 20 % of the draws). The covariance is therefore the
 cluster-robust sandwich with one cluster per shooting segment
-(:func:`_cluster_covariance`), floored by the plain one. The intervals that
-:func:`scanvib.identify.pipeline.identify` reports add a model-error term on top.
+(:func:`scanvib.identify.covariance.cluster_covariance`), floored by the plain
+one. The intervals that :func:`scanvib.identify.pipeline.identify` reports add a
+model-error term on top.
+
+The head gain γ has no independent early estimate; its half-width is
+t_ν(0.975)·se, ν the Satterthwaite degrees of freedom of its cluster-robust
+variance (few segments, the largest swings, carry it: median ν = 6 on 60
+seeded rigs, where 1.96·se held the truth in 51 of 60 draws), with the
+error of the stage-1 drive scale ŝ_d added in quadrature through
+∂γ̂/∂ŝ_d (:func:`scanvib.identify.covariance.drive_scale_sensitivity`; a small term). The head offset
+does not enter γ: the fitted offset o absorbs it.
 """
 
 from __future__ import annotations
@@ -56,9 +65,18 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from scipy import stats
 from scipy.optimize import least_squares
 
-from scanvib.identify.base import Z95, Calibration, Estimate, effective_n
+from scanvib.identify.base import (
+    Z95,
+    Calibration,
+    Estimate,
+    effective_n,
+    gram_solve,
+    satterthwaite_dof,
+)
+from scanvib.identify.covariance import cluster_covariance, drive_scale_sensitivity
 from scanvib.identify.logs import Log
 from scanvib.identify.segments import NAMES, Prepared, noise_sigma, prepare, simulate_segments
 
@@ -70,7 +88,6 @@ __all__ = [
     "FitResult",
     "Problem",
     "refine",
-    "segment_ids",
     "starting_points",
 ]
 
@@ -256,15 +273,13 @@ class Problem:
             J[start : start + m, N_GLOBAL + n] = -self.scale[N_GLOBAL + n] / self.sigma_rel
             block, S = J[start : start + m], Js[n]
             # Remove from every outer column its least-squares fit by the row's segment states.
-            a11 = np.add.reduceat(S[:, 0] ** 2, b) + 1e-30
-            a12 = np.add.reduceat(S[:, 0] * S[:, 1], b)
-            a22 = np.add.reduceat(S[:, 1] ** 2, b) + 1e-30
-            det = a11 * a22 - a12 * a12
+            gram = (np.add.reduceat(S[:, 0] ** 2, b), np.add.reduceat(S[:, 0] * S[:, 1], b),
+                    np.add.reduceat(S[:, 1] ** 2, b))  # fmt: skip
             seg = np.repeat(np.arange(b.size), np.diff(np.append(b, m)))
             for c in range(self.n_y):
                 g1 = np.add.reduceat(S[:, 0] * block[:, c], b)
                 g2 = np.add.reduceat(S[:, 1] * block[:, c], b)
-                c1, c2 = (a22 * g1 - a12 * g2) / det, (a11 * g2 - a12 * g1) / det
+                c1, c2 = gram_solve(*gram, g1, g2)
                 block[:, c] -= S[:, 0] * c1[seg] + S[:, 1] * c2[seg]
             start += m + vrows.size
         return J
@@ -300,6 +315,15 @@ class FitResult:
     clusters : int
         Shooting segments that carried residual rows (the clusters of the
         robust covariance).
+    gain_fit_half_width : float
+        The fit's own 95 % half-width of γ: t_ν(0.975) times its standard
+        error, ν = ``gain_dof``; ``gain`` adds the error that the stage-1
+        drive scale passes on to it.
+    gain_dof : float
+        Satterthwaite degrees of freedom ν of γ's cluster-robust variance
+        (:func:`scanvib.identify.base.satterthwaite_dof`).
+    drive_scale_sensitivity : tuple of float
+        ∂γ̂/∂ŝ_d per log (:func:`drive_scale_sensitivity`).
     """
 
     theta: dict[str, Estimate]
@@ -318,6 +342,9 @@ class FitResult:
     start: dict[str, float]
     message: str
     clusters: int = 0
+    gain_fit_half_width: float = math.nan
+    gain_dof: float = math.inf
+    drive_scale_sensitivity: tuple[float, ...] = ()
 
 
 def refine(
@@ -390,7 +417,7 @@ def refine(
 
     fit = least_squares(residual, y0, jac=problem.jac, bounds=(lower, upper),
                         x_scale=1.0, max_nfev=max_nfev)  # fmt: skip
-    return _result(problem, fit, v0)
+    return _result(problem, fit, v0, cals)
 
 
 def starting_points(start: dict[str, float], peak: float) -> list[dict[str, float]]:
@@ -415,7 +442,8 @@ def starting_points(start: dict[str, float], peak: float) -> list[dict[str, floa
     return [{"cs_ms": 0.1 * math.sqrt(ks0), **start, "d": share * peak} for share in D_GRID]
 
 
-def _result(problem: Problem, fit: Any, start: dict[str, float]) -> FitResult:
+def _result(problem: Problem, fit: Any, start: dict[str, float],
+            cals: list[Calibration]) -> FitResult:  # fmt: skip
     values, gain, offsets = problem.unpack(fit.x)
     r = problem.residual(fit.x)
     J = problem.jac(fit.x)
@@ -424,11 +452,19 @@ def _result(problem: Problem, fit: Any, start: dict[str, float]) -> FitResult:
     s2 = float(r @ r) / max(1.0, r.size - problem.n_y - n_states)
     A = np.linalg.pinv(J.T @ J)
     cov_iid = A * s2 * rel.size / effective_n(rel)
-    cov_rob, clusters = _cluster_covariance(problem, J, r, A)
+    cov_rob, clusters, scores = cluster_covariance(problem, J, r, A, VEL_STRIDE)
     # The larger of the two per parameter: the robust one is the honest one, the other a floor
     # for when there are too few segments for it.
     var = np.maximum(np.diag(cov_iid), np.diag(cov_rob))
     se = np.sqrt(np.maximum(var, 0.0)) * problem.scale
+    # γ's variance rests on a few segments (the large swings): Student's t at its
+    # Satterthwaite degrees of freedom instead of the normal quantile.
+    dof = satterthwaite_dof(scores @ A[:, N_THETA])
+    gain_fit_hw = float(stats.t.ppf(0.975, dof)) * float(se[N_THETA])
+    # γ̂ also carries the error of the stage-1 drive scale ŝ_d it was fitted against.
+    moves = drive_scale_sensitivity(problem, J, A, cals)[N_THETA]
+    scale_se = np.array([c.drive_scale_se for c in cals])
+    gain_hw = math.hypot(gain_fit_hw, Z95 * float(np.linalg.norm(moves * scale_se)))
     method = "multiple-shooting simulation of rel_acc fitted to the measured (least_squares)"
     theta = {n: Estimate(values[n], Z95 * float(se[i]), method) for i, n in enumerate(NAMES)}
     model, measured, masks = [], [], []
@@ -442,41 +478,14 @@ def _result(problem: Problem, fit: Any, start: dict[str, float]) -> FitResult:
     rms = float(np.sqrt(np.mean(res**2)))
     centred = meas - meas.mean()
     return FitResult(
-        theta=theta, gain=Estimate(gain, Z95 * float(se[N_THETA]), "fitted"),
+        theta=theta, gain=Estimate(gain, gain_hw, "fitted; t at its Satterthwaite dof, with "
+                                   "the drive scale's error"),
         offsets=[float(o) for o in offsets], rms=rms,
         r2=1.0 - float(res @ res) / float(centred @ centred),
         nrmse=rms / float(np.sqrt(np.mean(meas**2))), sigma_rel=problem.sigma_rel,
         evaluations=problem.evaluations, iterations=int(fit.nfev),
         segments=sum(p.starts.size for p in problem.preps), model=model, measured=measured,
         masks=masks, start=start, message=str(fit.message),
-        clusters=clusters,
+        clusters=clusters, gain_fit_half_width=gain_fit_hw, gain_dof=dof,
+        drive_scale_sensitivity=tuple(float(m) for m in moves),
     )  # fmt: skip
-
-
-def segment_ids(problem: Problem) -> np.ndarray:
-    """The shooting segment (numbered over all logs) of every row of the outer residual."""
-    ids, base = [], 0
-    for (_, _, seg, _), p in zip(problem.rows, problem.preps, strict=True):
-        ids += [seg + base, seg[::VEL_STRIDE] + base]
-        base += int(p.starts.size)
-    return np.concatenate(ids)
-
-
-def _cluster_covariance(problem: Problem, J: np.ndarray, r: np.ndarray,
-                        A: np.ndarray) -> tuple[np.ndarray, int]:  # fmt: skip
-    """Cluster-robust (sandwich) covariance of the outer parameters, one cluster per segment.
-
-    A·(Σ_c g_c g_cᵀ)·A · C/(C-1) with A = (JᵀJ)⁻¹ (given), g_c = J_cᵀ r_c the
-    score of cluster c (the rows of one shooting segment) and C the clusters.
-    It needs neither white nor homoscedastic residuals: whatever
-    the residual's correlation within a segment (sensor filtering, encoder
-    quantization, the model's own error at the dead zone's switches), each
-    segment's score J_cᵀ r_c enters as one independent draw. Returns the
-    covariance (scaled units) and the number C of segments with rows.
-    """
-    ids = segment_ids(problem)
-    scores = np.zeros((int(ids.max()) + 1, J.shape[1]))
-    np.add.at(scores, ids, J * r[:, None])
-    used = int(np.count_nonzero(np.any(scores != 0.0, axis=1)))
-    meat = scores.T @ scores * used / max(1, used - 1)
-    return A @ meat @ A, used

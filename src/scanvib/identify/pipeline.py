@@ -46,7 +46,11 @@ held the truth in 98-100 % of the draws for every ratio (40 other draws on
 13 s plans: 95-100 %), where the plain residual covariance held it in 30 %
 (b_t/m_t) and 20 % (c_t/m_t) of them; the median half-width is still 0.01 %
 of b_t/m_t, 0.08 % of c_t/m_t, 0.3 % of k_s/m_s, 1.3 % of c_s/m_s and 2.5 %
-of d.
+of d. The head accelerometer's gain γ has no early estimate: its interval
+(:mod:`scanvib.identify.fit`) takes Student's t at the Satterthwaite degrees
+of freedom of its variance and adds the stage-1 drive scale's error; it held
+the truth in 57 of those 60 draws (51 with 1.96·σ_fit) and 40 of the 40
+others, median half-width 0.5 % and 0.7 %.
 
 Refused: an estimate that is not finite, not in the range of
 :class:`scanvib.config.params.PlantParams`, or not distinguishable from 0 where the

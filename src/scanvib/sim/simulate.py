@@ -63,6 +63,9 @@ __all__ = [
 
 #: The stepping of one run: step (s), number of steps, output stride, divergence
 #: bound on |state| and the start of the scan window of the metrics (s).
+#: Largest step of the reference solver (DOP853), s.
+REFERENCE_MAX_STEP = 1e-2
+
 RUN_DTYPE = np.dtype(
     [
         ("dt", "f8"),
@@ -215,6 +218,10 @@ def _run_reference(config: Config, params: np.ndarray, t_out: np.ndarray) -> np.
         t_eval=t_out,
         rtol=sim.reference_rtol,
         atol=sim.reference_rtol * 1e-3,
+        # DOP853's error estimate lets its steps grow to ~0.1 s on the slow reference
+        # transient and under-resolve it (1.7e-5 of the peak at rtol 1e-10); the cap
+        # keeps the error at the rtol (tests/model/test_independent.py)
+        max_step=REFERENCE_MAX_STEP,
         events=escape,
     )
     if sol.status == 1 or not np.all(np.isfinite(sol.y)):

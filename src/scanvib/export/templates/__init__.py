@@ -11,6 +11,13 @@ precision it returns Python's bits. Departures: the health
 counters are ``uint32_t`` saturating at 2³² − 1 (Python: float64, the same
 below 2³² samples, 49 days at 1 kHz); ``scanvib_ctrl_calibrate`` sums in order
 where NumPy's mean sums pairwise (last bits only).
+
+Single precision (:attr:`Precision.delta`) updates the state in delta form: the
+increment (A_d − I) c + B_d m, with A_d − I stored (:func:`state_table`), is added
+to c with compensation (Kahan summation, the rounding carried in ``c_low``). A_d
+itself rounds its slow poles λ ≈ 1 − σh to 24 bits, an error ε/(σh) of the DC gain
+that grows with the sample rate; A_d − I keeps them to ε relative, and the
+compensation keeps the bits of increments far below the state's last bit.
 """
 
 from __future__ import annotations
@@ -26,6 +33,7 @@ import numpy as np
 from scanvib.discrete.sampled import N_CTRL, N_MEAS, DiscreteDesign
 
 __all__ = [
+    "COMPENSATED_ADDS",
     "ERROR_DEFINITION",
     "HEADER",
     "MULTIPLY_ADDS",
@@ -35,6 +43,7 @@ __all__ = [
     "Precision",
     "literal",
     "render_c",
+    "state_table",
     "template",
 ]
 
@@ -49,16 +58,20 @@ TEMPLATES = {
 ERROR_DEFINITION = "|u_C - u_ref| / max(|u_ref|, u_floor)"
 #: Multiply-adds of one step on its longest path: the output row, then A_d | B_d.
 MULTIPLY_ADDS = N_CTRL + N_MEAS + N_CTRL * (N_CTRL + N_MEAS)
+#: Adds of the compensated state update of the delta form (4 a state).
+COMPENSATED_ADDS = 4 * N_CTRL
 
 
 @dataclass(frozen=True)
 class Precision:
-    """One flavour of the export: flag ``name``, C type, accepted error of u, u_floor / u_max."""
+    """One flavour of the export: flag ``name``, C type, accepted error of u, u_floor / u_max,
+    and ``delta``: the state update in delta form with compensation (see the module)."""
 
     name: str
     ctype: str
     tolerance: float
     floor: float
+    delta: bool = False
 
 
 @functools.cache
@@ -105,18 +118,38 @@ def _table(name: str, values: np.ndarray, single: bool, comment: str) -> str:
     return f"/* {comment} */\nstatic const scanvib_real {name}{shape} = {{\n    {body}}};\n"
 
 
+def state_table(design: DiscreteDesign, prec: Precision) -> np.ndarray:
+    """The state matrix the C stores (float64): A_d, or A_d − I in the delta form.
+
+    Examples
+    --------
+    >>> from scanvib.config.params import PRESETS
+    >>> from scanvib.discrete.sampled import design_discrete
+    >>> d = design_discrete(PRESETS["mems"])
+    >>> bool(np.all(state_table(d, Precision("f", "float", 1e-3, 1.0, True)) == d.Ad - np.eye(6)))
+    True
+    """
+    return design.Ad - np.eye(N_CTRL) if prec.delta else design.Ad
+
+
 def render_c(design: DiscreteDesign, prec: Precision, info: dict[str, str]) -> dict[str, str]:
     """The three C files; ``info``: version, design_id, bt_mt, u_floor (text)."""
     single = prec.ctype == "float"
+    state = (
+        _table("DAD", state_table(design, prec), single,
+               "A_d - I: c[k+1] = c[k] + (DAD c[k] + BD m[k]), added with compensation")
+        if prec.delta
+        else _table("AD", design.Ad, single, "A_d = e^(A_c h): c[k+1] = AD c[k] + BD m[k]")
+    )  # fmt: skip
     tables = "\n".join([
-        _table("AD", design.Ad, single, "A_d = e^(A_c h): c[k+1] = AD c[k] + BD m[k]"),
+        state,
         _table("BD", design.Bd, single, "B_d over [drive_vel, drive_acc, head_acc, command]"),
         _table("CU_ROW", design.Cu, single, "the control law: u = CU_ROW . c + DU_ROW . m"),
         _table("DU_ROW", design.Du, single, "feedthrough of the offset-corrected inputs"),
         _table("FU_ROW", design.Fu, single, "fallback during a fault: u = FU_ROW . c"),
     ])  # fmt: skip
     common = {"precision": prec.name, "n_ctrl": N_CTRL, "version": info["version"],
-              "design_id": info["design_id"]}  # fmt: skip
+              "design_id": info["design_id"], "delta_form": int(prec.delta)}  # fmt: skip
     header = template(HEADER).substitute(
         common, ctype=prec.ctype, bt_mt=info["bt_mt"],
         rate=literal(1.0 / design.period, False), period=literal(design.period, False),
