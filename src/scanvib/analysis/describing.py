@@ -29,7 +29,7 @@ describing function's orbit: :func:`scanvib.analysis.limit_cycles.predict_limit_
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
@@ -216,14 +216,7 @@ class DescribingFunction:
 
     def to_dict(self) -> dict[str, Any]:
         """The JSON-ready form (units in the attribute names' docs)."""
-        return {
-            "frequency_hz": self.frequency_hz,
-            "g_amplitude": self.g_amplitude,
-            "gain": self.gain,
-            "speed_error_amplitude": self.speed_error_amplitude,
-            "rel_pos_amplitude": self.rel_pos_amplitude,
-            "stable": self.stable,
-        }
+        return asdict(self)
 
 
 def describing_function(config: Config) -> list[DescribingFunction]:

@@ -62,6 +62,20 @@ WEIGHT_RANGES = {
 _GAIN_LABELS = {"alpha": "α [1/s]", "beta": "β [1/s]", "T": "T [s]"}
 
 
+def _attempt(job: Callable[..., Any], *args: Any, **kwargs: Any) -> tuple[Any, str | None]:
+    """``job(*args, **kwargs)`` and None, or None and its one-line message.
+
+    A scanvib error reads as the command line prints it, any other exception (a bug) as
+    the command line's internal-error line; the page's workers live on either way.
+    """
+    try:
+        return job(*args, **kwargs), None
+    except ScanvibError as exc:
+        return None, error_line(exc)
+    except Exception as exc:
+        return None, f"scanvib: internal error: {type(exc).__name__}: {exc}"
+
+
 def _slider(key: str, lo: float, hi: float, step: float, label: str, value: float) -> Any:
     return pn.widgets.EditableFloatSlider(
         name=label, start=lo, end=hi, step=step, value=float(value), css_classes=[f"sv-{key}"],
@@ -220,9 +234,12 @@ class DesignPage:
         for slider in self.gains.values():
             slider.visible = kind != "rig"
 
-    def _fail(self, exc: Exception) -> None:
+    def _show_error(self, exc: Exception) -> None:
         self.error.object = error_line(exc)
         self.error.visible = True
+
+    def _fail(self, exc: Exception) -> None:
+        self._show_error(exc)
         self._set_controls(self.done.choice)  # the last good state stays
 
     def _changed(self, _event: Any = None) -> None:
@@ -256,8 +273,7 @@ class DesignPage:
             choice = Choice.of(rig.config)._replace(scenario=self.scenario.value)
             done = compose(rig, choice)
         except ScanvibError as exc:
-            self.error.object = error_line(exc)
-            self.error.visible = True
+            self._show_error(exc)
             self._busy = True
             self.preset.value = self.rig.preset
             self._busy = False
@@ -306,13 +322,9 @@ class DesignPage:
         for step in (live.limit_cycle, live.run_simulation):
             if gen != self.generation:
                 return  # superseded: a newer move asked for another run
-            try:
-                outcome: Any = self._call(step, done)
-            except ScanvibError as exc:
-                outcome = exc
-            except Exception as exc:  # a bug: one line on the page, the worker lives on
-                outcome = ScanvibError(f"internal error: {type(exc).__name__}: {exc}")
-            self._later(doc, partial(self._posted, gen, done, step is live.limit_cycle, outcome))
+            outcome, failed = _attempt(self._call, step, done)
+            cycle = step is live.limit_cycle
+            self._later(doc, partial(self._posted, gen, done, cycle, outcome, failed))
 
     def _call(self, job: Callable[..., Any], *args: Any) -> Any:
         """``job(*args)``, in a worker process if there is a pool (numba holds the GIL while it
@@ -328,14 +340,17 @@ class DesignPage:
         else:
             doc.add_next_tick_callback(callback)
 
-    def _posted(self, gen: int, done: Composed, cycle: bool, outcome: Any) -> None:
-        """A worker's result, on the page's thread: shown if still the newest, else dropped."""
+    def _posted(
+        self, gen: int, done: Composed, cycle: bool, outcome: Any, failed: str | None = None
+    ) -> None:
+        """A worker's result (or its one-line ``failed`` message), on the page's thread: shown
+        if still the newest, else dropped."""
         if gen != self.generation:
             self.dropped += 1
             return
-        if isinstance(outcome, Exception):
+        if failed is not None:
             self.progress.active = False
-            self.status.object = error_line(outcome)
+            self.status.object = failed
         elif cycle:
             self.analysis = dataclasses.replace(self.analysis, limit_cycle=outcome)
             self.analysis_text.object = "\n\n".join(views.analysis_lines(self.analysis)[1:])
@@ -372,16 +387,11 @@ class DesignPage:
             self._later(doc, partial(self._compare_note, gen, text))
 
         def job() -> None:
-            try:
-                if self.pool is None:
-                    table: str = actions.compare_table(done, progress=note)
-                else:  # no notes from another process
-                    table = self._call(actions.compare_table, done)
-            except ScanvibError as exc:
-                table = error_line(exc)
-            except Exception as exc:  # a bug: one line on the page
-                table = f"scanvib: internal error: {type(exc).__name__}: {exc}"
-            self._later(doc, partial(self._compare_note, gen, table))
+            if self.pool is None:
+                table, failed = _attempt(actions.compare_table, done, progress=note)
+            else:  # no notes from another process
+                table, failed = _attempt(self._call, actions.compare_table, done)
+            self._later(doc, partial(self._compare_note, gen, failed or table))
 
         self._cmp.submit(job)
 
