@@ -45,15 +45,24 @@ targets: $(STAMP)
 docs: $(STAMP)
 	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --site-dir site
 
-# Mutation testing of the core (issue 15 point 7), outside `make test`: mutmut 3 in a copy at
+# Mutation testing (issue 15 point 7, issue 23), outside `make test`: mutmut 3 in a copy at
 # $(MUTWORK) (never under src/), plain-Python kernels, one worker at low priority.
-MUTWORK ?= /tmp/scanvib-mutation
+# `make mutation`: the 8 core modules -> bench/results/mutation.md. `make mutation ROOM=identify`
+# (or a chunk, ROOM=sim:metrics,limit_cycle): every module of one room against its tests
+# (tests/ROOM/) -> bench/results/mutation-ROOM.md. `python bench/mutation.py rooms` lists them.
+# A room runs with numba on (JIT=on: its @njit kernels stay unmutated; see bench/mutation.py).
+# KEEP=1 MUTANTS="name ..." re-judges survivors in the kept work folder against the current tests.
+ROOM    ?=
+KEEP    ?=
+JIT     ?= $(if $(ROOM),on,off)
+MUTWORK ?= /tmp/scanvib-mutation$(if $(ROOM),-$(firstword $(subst :, ,$(ROOM))))
 MUTANTS ?=
 mutation: $(STAMP)
 	$(VENV)/bin/mutmut --version >/dev/null 2>&1 || $(PY) -m pip install --quiet 'mutmut>=3.10'
-	$(PY) bench/mutation.py prepare --work $(MUTWORK)
-	cd $(MUTWORK) && NUMBA_DISABLE_JIT=1 nice -n 15 $(abspath $(VENV))/bin/mutmut run --max-children 1 $(MUTANTS)
-	$(PY) bench/mutation.py report --work $(MUTWORK) --out bench/results
+	$(if $(KEEP),$(PY) bench/mutation.py refresh --work $(MUTWORK),$(PY) bench/mutation.py \
+		prepare --work $(MUTWORK) $(if $(ROOM),--room $(ROOM)) $(if $(filter on,$(JIT)),--jit))
+	cd $(MUTWORK) && NUMBA_DISABLE_JIT=$(if $(filter on,$(JIT)),0,1) nice -n 15 $(abspath $(VENV))/bin/mutmut run --max-children 1 $(MUTANTS)
+	$(PY) bench/mutation.py report --work $(MUTWORK) --out bench/results $(if $(ROOM),--room $(ROOM))
 
 clean:
 	rm -rf $(VENV) results site .pytest_cache .ruff_cache

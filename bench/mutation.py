@@ -1,26 +1,52 @@
-"""Issue 15 point 7: mutation testing of the core modules with mutmut 3 (``make mutation``).
+"""Mutation testing with mutmut 3 (``make mutation``): the core (issue 15 point 7) or a room.
+
+Without ``--room`` the run covers the 8 core modules (:data:`CORE`) and their tests,
+as the ``[tool.mutmut]`` section of pyproject.toml lists them. With ``--room ROOM``
+(issue 23; ``make mutation ROOM=identify``) it covers every module of one room of
+the package (:func:`room_modules`: ``src/scanvib/ROOM/**.py``; room ``base`` is the
+top-level modules) against the room's tests (:func:`room_tests`: the mirror folder
+``tests/ROOM/``, plus :data:`EXTRA_TESTS`), so that every module can be run, room by
+room, in chunks that fit a CI job outside ``make test``. A room too big for one job
+is split by module: ``--room sim:metrics,limit_cycle``; the chunks' results are
+merged into the one report of the room.
+
+Numba: the core run strips the ``@njit`` lines of the 8 modules and sets
+``NUMBA_DISABLE_JIT=1`` (below). Outside the core the tests reach kernels that
+plain Python cannot run (attribute assignment on a ``numpy.void`` record), so a
+room runs with numba on by default (``--jit``; ``make mutation ROOM=... JIT=on``):
+its compiled kernels stay unmutated (mutmut skips decorated functions) and the
+rest is mutated. ``JIT=off`` strips the room's ``@njit`` lines as for the core,
+for a room whose tests pass in plain Python.
 
 Two steps, around ``mutmut run``:
 
-``prepare --work DIR``
+``prepare --work DIR [--room ROOM]``
     Copies the working tree's ``src/``, ``tests/`` and ``pyproject.toml`` into
     ``DIR`` (outside the checkout, so that no mutated file is ever written under
-    ``src/``) and removes the ``@njit(...)`` decorator lines of the core modules
-    (:data:`CORE`) in that copy. mutmut 3 leaves every decorated function
-    unmutated (its trampolines cannot wrap a decorator's result), and the run
-    sets ``NUMBA_DISABLE_JIT=1``, under which ``njit`` returns the function
-    unchanged: the copy computes exactly what the decorated source computes as
-    plain Python, and its kernels can be mutated.
-``report --work DIR --out OUT``
+    ``src/``) and removes the ``@njit(...)`` decorator lines of the mutated modules
+    in that copy. With ``--room`` it rewrites the copy's ``[tool.mutmut]`` section
+    (only) so that mutmut mutates the room's modules and runs the room's tests.
+    mutmut 3 leaves every decorated function unmutated (its trampolines cannot
+    wrap a decorator's result), and the run sets ``NUMBA_DISABLE_JIT=1``, under
+    which ``njit`` returns the function unchanged: the copy computes exactly what
+    the decorated source computes as plain Python, and its kernels can be mutated.
+``refresh --work DIR``
+    Copies the tests into a prepared ``DIR`` again, keeping its mutants and results,
+    so that ``mutmut run NAME...`` re-judges the survivors against new tests.
+``report --work DIR --out OUT [--room ROOM]``
     Reads mutmut's result files (``DIR/mutants/**/*.py.meta``) and writes
-    ``OUT/mutation.json`` and ``OUT/mutation.md``: per module and overall, the
-    killed, survived, timed-out, untested and total mutants and the kill rate,
+    ``OUT/mutation.json`` and ``OUT/mutation.md`` (a room: ``OUT/mutation-ROOM.json``
+    and ``OUT/mutation-ROOM.md``, merged with the modules of earlier chunks): per
+    module and overall, the killed, survived, timed-out, untested and total
+    mutants and the kill rate,
     raw (killed / total) and net of the equivalent mutants listed in
     :data:`EQUIVALENT` (killed / (total - equivalent)). Prints the table.
 
 Usage: ``python bench/mutation.py prepare --work /tmp/scanvib-mutation`` then, in
 ``DIR``, ``NUMBA_DISABLE_JIT=1 nice -n 15 mutmut run --max-children 1``, then
-``python bench/mutation.py report --work DIR --out bench/results``.
+``python bench/mutation.py report --work DIR --out bench/results`` (add
+``--room ROOM`` to both steps for a room); ``python bench/mutation.py rooms`` lists
+the rooms, their modules and tests.
 """
 
 from __future__ import annotations
@@ -34,9 +60,38 @@ import sys
 from importlib.metadata import version
 from pathlib import Path
 
-__all__ = ["CORE", "EQUIVALENT", "prepare", "report", "strip_njit", "summarise"]
+from mutation_equivalent import IMPORT_TIME, ROOM_EQUIVALENT  # bench/, next to this file
+
+__all__ = [
+    "CORE",
+    "EQUIVALENT",
+    "EXTRA_TESTS",
+    "mutmut_section",
+    "parse_room",
+    "prepare",
+    "refresh",
+    "report",
+    "room_modules",
+    "room_tests",
+    "rooms",
+    "strip_njit",
+    "summarise",
+]
 
 ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = "src/scanvib"
+#: The room of the package's top-level modules (errors.py, version.py, ...).
+BASE = "base"
+
+#: Tests of a room outside its mirror folder ``tests/ROOM/`` (paths relative to the checkout).
+EXTRA_TESTS: dict[str, tuple[str, ...]] = {
+    BASE: ("tests/test_kernel_cache.py", "tests/test_api.py"),
+    "config": ("tests/rig/test_sensors.py", "tests/rig/test_sensor_rates.py"),  # sensor_limits
+    "suite": ("tests/studies/test_suite.py",),
+}
+
+#: What ``prepare`` writes into the work folder for ``report``: the room and numba's state.
+_RUN_FILE = "scanvib-mutation-run.json"
 
 #: The core modules (paths relative to the checkout), in the order of the report.
 CORE = (
@@ -100,13 +155,108 @@ EQUIVALENT: dict[str, str] = {
     _DS + "output_row__mutmut_12": "kind != 'passive' after the passive early return: always true",
 }
 
+EQUIVALENT.update(ROOM_EQUIVALENT)
+
 #: Code that runs only with numba: the lookup of the compiled entry point
 #: (``dispatcher.compile``), which plain Python skips, so its mutants cannot be judged
 #: here ("needs numba"; they count as not killed in the raw and net rates).
 NEEDS_NUMBA = (_DC + "_compiled_entry", _C + "_resolve__mutmut_6")
 
+
 #: A numba decorator line of the core modules (optionally with a trailing comment).
 _NJIT_LINE = re.compile(r"^[ \t]*@njit(\([^()]*\))?[ \t]*(#.*)?\n", re.MULTILINE)
+
+
+def rooms(root: Path = ROOT) -> list[str]:
+    """The rooms of the package: its sub-packages, and :data:`BASE` for the top-level modules.
+
+    Examples
+    --------
+    >>> {"gateway", "config", "cli", BASE} <= set(rooms())
+    True
+    """
+    package = root / PACKAGE
+    subs = sorted(p.name for p in package.iterdir() if (p / "__init__.py").is_file())
+    return [*subs, BASE]
+
+
+def room_modules(room: str, root: Path = ROOT) -> list[str]:
+    """The modules of ``room`` (paths relative to ``root``), sorted.
+
+    Examples
+    --------
+    >>> room_modules("gateway")[:2]
+    ['src/scanvib/gateway/__init__.py', 'src/scanvib/gateway/reading.py']
+    >>> "src/scanvib/errors.py" in room_modules(BASE)
+    True
+    """
+    if room not in rooms(root):
+        raise SystemExit(f"unknown room {room!r}; rooms: {', '.join(rooms(root))}")
+    package = root / PACKAGE
+    found = package.glob("*.py") if room == BASE else (package / room).rglob("*.py")
+    return sorted(str(p.relative_to(root)) for p in found)
+
+
+def room_tests(room: str, root: Path = ROOT) -> list[str]:
+    """The tests of ``room``: its mirror folder ``tests/ROOM/`` and :data:`EXTRA_TESTS`.
+
+    Examples
+    --------
+    >>> room_tests("identify")
+    ['tests/identify']
+    >>> room_tests("config")[1:]  # sensor_limits is tested with the sensors
+    ['tests/rig/test_sensors.py', 'tests/rig/test_sensor_rates.py']
+    """
+    mirror = [f"tests/{room}"] if (root / "tests" / room).is_dir() else []
+    return [*mirror, *(t for t in EXTRA_TESTS.get(room, ()) if (root / t).exists())]
+
+
+def parse_room(spec: str, root: Path = ROOT) -> tuple[str, list[str]]:
+    """``ROOM`` or ``ROOM:MOD1,MOD2`` (a chunk): the room and the modules to mutate.
+
+    Examples
+    --------
+    >>> parse_room("gateway:text")
+    ('gateway', ['src/scanvib/gateway/text.py'])
+    """
+    room, _, names = spec.partition(":")
+    modules = room_modules(room, root)
+    if not names:
+        return room, modules
+    chosen = []
+    for name in names.split(","):
+        hits = [m for m in modules if Path(m).with_suffix("").name == name.strip()]
+        if len(hits) != 1:
+            raise SystemExit(f"room {room!r} has no module {name!r}")
+        chosen += hits
+    return room, chosen
+
+
+def mutmut_section(modules: list[str], tests: list[str]) -> str:
+    """The ``[tool.mutmut]`` section mutating ``modules`` and running ``tests``.
+
+    Examples
+    --------
+    >>> print(mutmut_section(["src/scanvib/errors.py"], ["tests/x"]).splitlines()[2])
+    only_mutate = ["*src/scanvib/errors.py"]
+    """
+    return "\n".join([
+        "[tool.mutmut]",
+        'source_paths = ["src/"]',
+        f"only_mutate = {json.dumps(['*' + m for m in modules])}",
+        'pytest_add_cli_args = ["-p", "no:cacheprovider", "-o", "addopts=", "-q"]',
+        f"pytest_add_cli_args_test_selection = {json.dumps(tests)}",
+        "use_git_change_detection = false",
+        "",
+    ])  # fmt: skip
+
+
+def _with_section(pyproject: str, section: str) -> str:
+    """``pyproject`` with its ``[tool.mutmut]`` section replaced by ``section``."""
+    pattern = re.compile(r"^\[tool\.mutmut\]\n.*?(?=^\[|\Z)", re.MULTILINE | re.DOTALL)
+    if not pattern.search(pyproject):
+        return pyproject.rstrip("\n") + "\n\n" + section
+    return pattern.sub(lambda _: section + "\n", pyproject, count=1)
 
 
 def strip_njit(source: str) -> str:
@@ -120,8 +270,12 @@ def strip_njit(source: str) -> str:
     return _NJIT_LINE.sub("", source)
 
 
-def prepare(work: Path) -> None:
-    """Fill ``work`` with a copy of the working tree whose core kernels are undecorated."""
+def prepare(work: Path, room: str | None = None, *, jit: bool = False) -> None:
+    """Fill ``work`` with a copy of the working tree whose mutated modules are undecorated.
+
+    ``room`` (``ROOM`` or ``ROOM:MOD,...``): mutate that room's modules against its tests.
+    ``jit``: keep the ``@njit`` lines (for a run with numba on, see :func:`main`).
+    """
     if work.resolve().is_relative_to(ROOT):
         raise SystemExit(f"mutation work folder {work} is inside the checkout {ROOT}; use /tmp")
     shutil.rmtree(work, ignore_errors=True)
@@ -130,10 +284,37 @@ def prepare(work: Path) -> None:
     for name in ("src", "tests"):
         shutil.copytree(ROOT / name, work / name, ignore=ignore)
     shutil.copy2(ROOT / "pyproject.toml", work / "pyproject.toml")
-    for rel in CORE:
+    modules = list(CORE)
+    if room is not None:
+        name, modules = parse_room(room)
+        tests = room_tests(name)
+        if not tests:
+            raise SystemExit(f"room {name!r} has no tests (no tests/{name}/, no EXTRA_TESTS)")
+        pyproject = work / "pyproject.toml"
+        text = _with_section(pyproject.read_text(encoding="utf-8"), mutmut_section(modules, tests))
+        pyproject.write_text(text, encoding="utf-8")
+    for rel in () if jit else modules:
         path = work / rel
         path.write_text(strip_njit(path.read_text(encoding="utf-8")), encoding="utf-8")
-    print(f"prepared {work} ({len(CORE)} core modules undecorated)")
+    run = {"room": room, "jit": jit}
+    (work / _RUN_FILE).write_text(json.dumps(run) + "\n", encoding="utf-8")
+    state = "decorated (numba on)" if jit else "undecorated"
+    print(f"prepared {work} ({len(modules)} modules {state})")
+
+
+def refresh(work: Path) -> None:
+    """Copy the working tree's tests into a prepared ``work`` again (its mutants are kept).
+
+    For a second ``mutmut run NAMES...`` over the survivors after new tests were added
+    (``make mutation ROOM=... KEEP=1 MUTANTS="..."``). mutmut 3.10 then marks every other
+    mutant whose tests changed as not checked: run the whole room again for a clean report.
+    """
+    if not (work / "mutants").is_dir():
+        raise SystemExit(f"{work} holds no mutmut run; run prepare and mutmut run first")
+    ignore = shutil.ignore_patterns("__pycache__", "*.pyc", ".hypothesis")
+    for dest in (work / "tests", work / "mutants" / "tests"):
+        shutil.copytree(ROOT / "tests", dest, ignore=ignore, dirs_exist_ok=True)
+    print(f"refreshed the tests of {work}")
 
 
 def _status(code: int | None) -> str:
@@ -143,11 +324,31 @@ def _status(code: int | None) -> str:
     return status_by_exit_code[code]
 
 
-def summarise(work: Path) -> dict:
-    """Counts per core module and overall from mutmut's ``.meta`` files under ``work``."""
+def _rates(row: dict) -> None:
+    """Add the raw, net and reachable kill rates to a row of counts."""
+    total, killed = row["total"], row["killed"] + row["timeout"]
+    row["raw_rate"] = killed / total if total else None
+    net = total - row["equivalent"]
+    row["net_rate"] = killed / net if net else None
+    reachable = net - row["needs numba"]
+    row["reachable_rate"] = killed / reachable if reachable else None
+
+
+_KEYS = ("killed", "survived", "timeout", "no tests", "other", "equivalent", "needs numba")
+
+
+def _overall(modules: list[dict]) -> dict:
+    """The sums of the modules' counts, with their rates."""
+    overall = {key: sum(m[key] for m in modules) for key in (*_KEYS, "total")}
+    _rates(overall)
+    return overall
+
+
+def summarise(work: Path, modules_of: list[str] | None = None) -> dict:
+    """Counts per module (default: :data:`CORE`) and overall from the ``.meta`` files."""
     modules = []
     survivors: dict[str, list[str]] = {}
-    for rel in CORE:
+    for rel in CORE if modules_of is None else modules_of:
         meta = work / "mutants" / (rel + ".meta")
         if not meta.exists():
             continue
@@ -161,7 +362,7 @@ def summarise(work: Path) -> dict:
                 continue
             if name in EQUIVALENT:
                 equivalent += 1
-            elif name.startswith(NEEDS_NUMBA):
+            elif name.startswith(NEEDS_NUMBA + IMPORT_TIME):
                 needs_numba += 1
             else:
                 survivors.setdefault(rel, []).append(name)
@@ -169,22 +370,38 @@ def summarise(work: Path) -> dict:
             {"module": rel, **counts, "equivalent": equivalent, "needs numba": needs_numba,
              "total": len(codes)}
         )  # fmt: skip
-    keys = ("killed", "survived", "timeout", "no tests", "other", "equivalent", "needs numba")
-    overall = {key: sum(m[key] for m in modules) for key in (*keys, "total")}
-    for row in [*modules, overall]:
-        total, killed = row["total"], row["killed"] + row["timeout"]
-        row["raw_rate"] = killed / total if total else None
-        net = total - row["equivalent"]
-        row["net_rate"] = killed / net if net else None
-        reachable = net - row["needs numba"]
-        row["reachable_rate"] = killed / reachable if reachable else None
+    for row in modules:
+        _rates(row)
+    names = {
+        m["module"].removeprefix("src/").removesuffix(".py").replace("/", ".") for m in modules
+    }
+    run = work / _RUN_FILE
+    jit = json.loads(run.read_text(encoding="utf-8"))["jit"] if run.exists() else False
     return {
+        "jit": jit,
         "date": dt.datetime.now(dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
         "tool": f"mutmut {version('mutmut')}",
         "modules": modules,
-        "overall": overall,
-        "equivalent": {k: v for k, v in EQUIVALENT.items()},
+        "overall": _overall(modules),
+        "equivalent": {k: v for k, v in EQUIVALENT.items() if k.rsplit(".x", 1)[0] in names},
         "survivors": survivors,
+    }
+
+
+def merge(old: dict, new: dict, order: list[str]) -> dict:
+    """``new`` with the modules of ``old`` it did not measure (an earlier chunk) kept."""
+    measured = {m["module"] for m in new["modules"]}
+    rows = {m["module"]: m for m in old.get("modules", []) if m["module"] not in measured}
+    rows.update({m["module"]: m for m in new["modules"]})
+    modules = [rows[m] for m in order if m in rows]
+    survivors = {k: v for k, v in old.get("survivors", {}).items() if k not in measured}
+    survivors.update(new["survivors"])
+    return {
+        **new,
+        "modules": modules,
+        "overall": _overall(modules),
+        "equivalent": {**old.get("equivalent", {}), **new["equivalent"]},
+        "survivors": {m: survivors[m] for m in order if m in survivors},
     }
 
 
@@ -192,15 +409,26 @@ def _pct(rate: float | None) -> str:
     return "-" if rate is None else f"{100 * rate:.1f} %"
 
 
-def markdown(summary: dict) -> str:
+def markdown(summary: dict, room: str | None = None) -> str:
     """The report as a Markdown table (timeouts count as killed)."""
+    if room is None:
+        title, command = "the core (issue 15 point 7)", "`make mutation`"
+    else:
+        title, command = f"room `{room}` (issue 23)", f"`make mutation ROOM={room}`"
     lines = [
-        "# Mutation testing of the core (issue 15 point 7)",
+        f"# Mutation testing of {title}",
         "",
-        f"{summary['tool']}, {summary['date']}, `make mutation` (NUMBA_DISABLE_JIT=1, "
-        "plain-Python kernels). Raw rate = (killed + timeout) / total; net rate = the "
+        f"{summary['tool']}, {summary['date']}, {command} ("
+        + (
+            "numba on: the room's compiled kernels are not mutated"
+            if summary.get("jit")
+            else "NUMBA_DISABLE_JIT=1, plain-Python kernels"
+        )
+        + "). Raw rate = (killed + timeout) / total; net rate = the "
         "same over total − equivalent (listed below); reachable also leaves out the "
-        "mutants of code that needs numba (the compiled entry-point lookup), which count as "
+        "mutants of code that needs numba (the compiled entry-point lookup) or runs only at "
+        "import (column 'needs numba'; `IMPORT_TIME` in bench/mutation_equivalent.py), "
+        "which count as "
         "not killed in the other two.",
         "",
         "| module | killed | survived | timeout | no tests | equivalent | needs numba | total "
@@ -217,6 +445,12 @@ def markdown(summary: dict) -> str:
     if summary["equivalent"]:
         lines += ["", "## Equivalent mutants", ""]
         lines += [f"- `{k}`: {v}" for k, v in summary["equivalent"].items()]
+    if room is not None:
+        missing = [
+            m for m in room_modules(room) if m not in {r["module"] for r in summary["modules"]}
+        ]
+        if missing:
+            lines += ["", "## Modules not run yet", ""] + [f"- {m}" for m in missing]
     if summary["survivors"]:
         lines += ["", "## Survivors and untested (`mutmut show NAME` in the work folder)", ""]
         for module, names in summary["survivors"].items():
@@ -224,28 +458,51 @@ def markdown(summary: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def report(work: Path, out: Path) -> dict:
-    """Write ``out/mutation.json`` and ``out/mutation.md``; print the table."""
-    summary = summarise(work)
+def report(work: Path, out: Path, room: str | None = None) -> dict:
+    """Write ``out/mutation[-ROOM].json`` and ``.md``; print the table.
+
+    A room's report keeps the modules of its earlier chunks that this run did not measure.
+    """
+    if room is None:
+        stem, summary, name = "mutation", summarise(work), None
+    else:
+        name, modules = parse_room(room)
+        stem, summary = f"mutation-{name}", summarise(work, modules)
+        previous = out / f"{stem}.json"
+        if previous.exists():
+            old = json.loads(previous.read_text(encoding="utf-8"))
+            summary = merge(old, summary, room_modules(name))
     out.mkdir(parents=True, exist_ok=True)
-    (out / "mutation.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
-    text = markdown(summary)
-    (out / "mutation.md").write_text(text, encoding="utf-8")
+    (out / f"{stem}.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    text = markdown(summary, name)
+    (out / f"{stem}.md").write_text(text, encoding="utf-8")
     print(text)
     return summary
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Command line: ``prepare`` or ``report``."""
+    """Command line: ``prepare``, ``refresh``, ``report`` or ``rooms``."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("step", choices=("prepare", "report"))
+    parser.add_argument("step", choices=("prepare", "refresh", "report", "rooms"))
     parser.add_argument("--work", type=Path, default=Path("/tmp/scanvib-mutation"))
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "results")
+    parser.add_argument("--room", help="ROOM or ROOM:MOD1,MOD2 (default: the core modules)")
+    parser.add_argument(
+        "--jit",
+        action="store_true",
+        help="keep the @njit lines: the run keeps numba on (the kernels stay unmutated)",
+    )
     args = parser.parse_args(argv)
     if args.step == "prepare":
-        prepare(args.work)
+        prepare(args.work, args.room or None, jit=args.jit)
+    elif args.step == "refresh":
+        refresh(args.work)
+    elif args.step == "report":
+        report(args.work, args.out, args.room or None)
     else:
-        report(args.work, args.out)
+        for room in rooms():
+            tests = " ".join(room_tests(room)) or "(no tests)"
+            print(f"{room}: {len(room_modules(room))} modules; tests: {tests}")
     return 0
 
 

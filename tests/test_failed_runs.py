@@ -282,8 +282,10 @@ def test_sensor_rates_and_batches_are_refused_before_allocation() -> None:
     assert time.perf_counter() - start < 1.0
 
 
-def test_a_raster_of_a_billion_lines_builds_only_the_run() -> None:
-    mems = PRESETS["mems"].with_values("scan", pattern="raster", lines=10**9)
+def test_a_raster_of_a_million_lines_builds_only_the_run() -> None:
+    # 10**9 lines are refused now (the whole job must fit the time limit); 10**6 would still
+    # build 4·10⁶ segments first if segments were built eagerly.
+    mems = PRESETS["mems"].with_values("scan", pattern="raster", lines=10**6)
     mems = mems.with_values("simulation", duration=1.5, window_start=0.5)
     start = time.perf_counter()
     r = simulate(mems)

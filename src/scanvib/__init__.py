@@ -88,6 +88,7 @@ _SOURCES = {
     "SimulationError": "scanvib.errors",
     "RunFailedError": "scanvib.errors",
     "RunRefusedError": "scanvib.errors",
+    "WriteError": "scanvib.errors",
 }
 
 __all__ = [
@@ -104,6 +105,7 @@ __all__ = [
     "SimulationError",
     "SimulationResult",
     "TuneResult",
+    "WriteError",
     "__version__",
     "analyze",
     "compute_metrics",
@@ -149,6 +151,7 @@ if TYPE_CHECKING:  # the names as static tools see them
         RunRefusedError,
         ScanvibError,
         SimulationError,
+        WriteError,
     )
     from scanvib.export.c import export_c
     from scanvib.identify.logs import read_log

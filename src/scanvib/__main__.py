@@ -1,5 +1,7 @@
+"""``python -m scanvib``: the console script (:func:`scanvib_launch.main`)."""
+
 import sys
 
-from scanvib.cli import main
+from scanvib_launch import main
 
 sys.exit(main())

@@ -7,6 +7,8 @@ line on stderr and an exit status (2 for bad input, 3 for a run that failed).
 
 from __future__ import annotations
 
+from typing import Any, Self
+
 __all__ = [
     "DIVERGED",
     "OK",
@@ -23,8 +25,14 @@ __all__ = [
     "RunRefusedError",
     "ScanvibError",
     "SimulationError",
+    "WriteError",
     "diverged",
 ]
+
+
+def _rebuild(cls: type[ScanvibError], args: tuple[Any, ...], kwargs: dict[str, Any]) -> Any:
+    """An error made again from its constructor's arguments (:meth:`ScanvibError.__reduce__`)."""
+    return cls(*args, **kwargs)
 
 
 class ScanvibError(ValueError):
@@ -32,6 +40,12 @@ class ScanvibError(ValueError):
 
     Its message is one line that names the field or argument at fault and
     what is allowed. ``exit_status`` is the command line's exit status for it.
+
+    Every error pickles, so it crosses a process pool intact (the page's
+    worker processes): the constructor's arguments are kept as it is made
+    (:meth:`__new__`) and :meth:`__reduce__` makes the error again from them,
+    then restores its attributes. A subclass with a constructor of its own
+    needs nothing more.
 
     Examples
     --------
@@ -41,9 +55,25 @@ class ScanvibError(ValueError):
     ... except ScanvibError as exc:
     ...     print(type(exc).__name__, exc.exit_status, str(exc).split(";")[0])
     ParameterError 2 controller.beta = -1.0 is out of range
+    >>> import pickle
+    >>> back = pickle.loads(pickle.dumps(RunFailedError("unstable", time=0.5, reason=UNSTABLE)))
+    >>> type(back).__name__, str(back), back.time, back.reason
+    ('RunFailedError', 'unstable', 0.5, 2)
     """
 
     exit_status: int = 2
+
+    def __new__(cls, *args: Any, **kwargs: Any) -> Self:
+        """Make the error and keep the constructor's arguments, for :meth:`__reduce__`."""
+        made = super().__new__(cls, *args)
+        made._made_with = (args, kwargs)
+        return made
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        """Pickle as the constructor's call and the attributes set since (type, message kept)."""
+        args, kwargs = self.__dict__.get("_made_with", (self.args, {}))
+        state = {k: v for k, v in self.__dict__.items() if k != "_made_with"}
+        return _rebuild, (type(self), args, kwargs), state
 
 
 class ParameterError(ScanvibError):
@@ -158,3 +188,21 @@ class RunRefusedError(ParameterError):
     def __init__(self, message: str, reason: int) -> None:
         super().__init__(message)
         self.reason = reason
+
+
+class WriteError(OutputError):
+    """Writing an output failed midway (a full disk, a quota, an I/O error): exit 74.
+
+    The output path was fine when it was checked; the system refused the
+    write itself. Nothing half-written is left: the temporary file is removed,
+    and the command removes every file and folder it had created.
+
+    Examples
+    --------
+    >>> exc = WriteError("cannot write 'o/fig5.png': No space left on device")
+    >>> exc.exit_status, isinstance(exc, OutputError)
+    (74, True)
+    """
+
+    #: sysexits EX_IOERR.
+    exit_status = 74

@@ -87,11 +87,11 @@ GOOD = ["0.{:03d},0,0,0.1,0.2".format(i) for i in range(150)]  # noqa: UP032
         ("t,u,drive_vel,drive_acc,head_acc", [*GOOD[:60], GOOD[80], *GOOD[61:]],
          "time does not increase at row 62"),
         ("t,u,drive_vel,drive_acc,head_acc", [*GOOD[:10], "0.010,0,nan,0.1,0.2", *GOOD[11:]],
-         "row 11 has a non-finite value in column 'drive_vel' (nan)"),
+         "row 11 has a non-finite value in column 'drive_vel' (NaN or infinity)"),
         ("t,u,drive_vel,drive_acc,head_acc", [*GOOD[:10], "0.010,inf,0,0.1,0.2", *GOOD[11:]],
          "non-finite value in column 'u'"),
         ("t,u,drive_vel,drive_acc,head_acc", [*GOOD[:10], "0.010,0,0,,0.2", *GOOD[11:]],
-         "row 11, column 'drive_acc' = '' is not a number"),
+         "row 11, column 'drive_acc' is empty"),
         ("t,u,drive_vel,drive_acc,head_acc", [*GOOD[:10], "0.010,0,0,0.1", *GOOD[11:]],
          "row 11 has 4 fields, the header has 5"),
         ("t,u,drive_vel,drive_acc,head_acc", GOOD[:99], "has 99 rows; at least 100 are needed"),
@@ -261,3 +261,78 @@ def test_check_rate_bounds(step: float, ok: bool) -> None:
         check_rate(1.0 / step, "log 'x.csv'")
     assert f"log 'x.csv' is sampled at {1.0 / step:.6g} Hz, out of range" in str(info.value)
     assert "allowed: 10 Hz to 100000 Hz" in str(info.value)
+
+
+# --- issue 23: ambiguous logs ------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("items", "first", "second", "column"),
+    [
+        (["head_acc=drive_acc"], "drive_acc", "head_acc", "drive_acc"),
+        (["head_acc=x", "drive_acc=x"], "drive_acc", "head_acc", "x"),
+        (["t=u"], "t", "u", "u"),
+        (["head_acc=drive_pos"], "head_acc", "drive_pos", "drive_pos"),
+    ],
+)
+def test_two_names_mapped_to_one_column_are_refused_naming_both(
+    items: list[str], first: str, second: str, column: str
+) -> None:
+    with pytest.raises(LogError) as info:
+        parse_columns(items)
+    assert str(info.value) == (
+        f"--columns reads {first} and {second} from one CSV column {column!r}; allowed: one each"
+    )
+
+
+def test_a_swap_of_two_columns_is_a_mapping_of_its_own() -> None:
+    assert parse_columns(["head_acc=drive_acc", "drive_acc=head_acc"]) == {
+        "head_acc": "drive_acc",
+        "drive_acc": "head_acc",
+    }
+
+
+@pytest.mark.parametrize(
+    ("header", "column", "positions"),
+    [
+        ("t,u,drive_vel,drive_acc,head_acc,head_acc", "head_acc", (5, 6)),
+        ("t,t,u,drive_vel,drive_acc,head_acc", "t", (1, 2)),
+        ("t,u,drive_vel,drive_acc,head_acc,drive_pos,drive_pos", "drive_pos", (6, 7)),
+    ],
+)
+def test_a_log_with_a_column_twice_is_refused_naming_it_and_both_positions(
+    tmp_path: Path, header: str, column: str, positions: tuple[int, int]
+) -> None:
+    width = header.count(",") + 1
+    rows = [",".join([f"{i / 1000:.3f}"] + ["0"] * (width - 1)) for i in range(150)]
+    path = write(tmp_path / "dup.csv", header, rows)
+    with pytest.raises(LogError) as info:
+        read_log(path)
+    assert str(info.value) == (
+        f"log {str(path)!r} has the column {column!r} twice in its header "
+        f"(columns {positions[0]} and {positions[1]}); allowed: each name once"
+    )
+
+
+def test_two_roles_read_from_one_column_are_refused_by_the_reader_too(tmp_path: Path) -> None:
+    path = write(tmp_path / "rig.csv", "t,u,drive_vel,drive_acc,head_acc", GOOD)
+    with pytest.raises(LogError) as info:
+        read_log(path, {"head_acc": "drive_acc"})  # not through parse_columns
+    assert str(info.value) == (
+        f"log {str(path)!r}: drive_acc and head_acc would both be read from the column "
+        "'drive_acc'; allowed: a column of its own for each"
+    )
+
+
+@pytest.mark.parametrize("cell", ["1_000", "٣", "0x10", "1e5_0"])
+def test_a_number_python_would_take_but_a_log_must_not_is_refused(
+    tmp_path: Path, cell: str
+) -> None:
+    rows = [*GOOD[:10], f"0.010,{cell},0,0.1,0.2", *GOOD[11:]]
+    path = write(tmp_path / "rig.csv", "t,u,drive_vel,drive_acc,head_acc", rows)
+    with pytest.raises(LogError) as info:
+        read_log(path)
+    assert str(info.value) == (
+        f"log {str(path)!r}: row 11, column 'u' is not a number; "
+        "allowed: a decimal number such as -1.5e-3"
+    )

@@ -8,7 +8,8 @@ import pytest
 
 from scanvib.config.params import PRESETS
 from scanvib.errors import ParameterError
-from scanvib.sim.budget import check_cost, check_run, memory_limit, run_cost, time_limit
+from scanvib.rig.scan import job_duration
+from scanvib.sim.budget import check_cost, check_job, check_run, memory_limit, run_cost, time_limit
 from scanvib.sim.simulate import simulate
 
 
@@ -68,3 +69,64 @@ def test_huge_runs_are_refused_at_once(
     with pytest.raises(ParameterError, match=field.replace(".", r"\.")):
         check_run(config)
     assert time.perf_counter() - start < 0.5
+
+
+# --- a raster job that could not be run in full (scan.lines): one rule everywhere ---------
+
+#: A sampled raster run of 1.5 s (the start of its job).
+RASTER = (
+    PRESETS["mems"]
+    .with_values("scan", pattern="raster")
+    .with_values("simulation", duration=1.5, window_start=0.5)
+)
+
+
+def _per_line_seconds(config) -> float:  # type: ignore[no-untyped-def]
+    """Compute of one raster line run in full, metrics only: a run as long as the line."""
+    line = job_duration(config.with_values("scan", lines=1))
+    return run_cost(config.with_values("simulation", duration=line), trajectory=False)[1]
+
+
+def test_the_job_limit_is_what_running_it_in_full_would_cost(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setenv("SCANVIB_TIME_LIMIT", "600")
+    most = 600.0 / _per_line_seconds(RASTER)  # lines a full run could take in the limit
+    check_run(RASTER.with_values("scan", lines=int(0.9 * most)))
+    with pytest.raises(ParameterError) as refused:
+        check_run(RASTER.with_values("scan", lines=int(1.1 * most) + 1))
+    text = str(refused.value)
+    assert text.startswith(f"scan.lines = {int(1.1 * most) + 1} is too large"), text
+    allowed = int(text.rsplit("scan.lines <= ", 1)[1].split()[0])
+    assert 0.9 * most <= allowed <= 1.1 * most, (allowed, most)
+    check_job(RASTER.with_values("scan", lines=allowed))  # the limit it names is allowed
+    with pytest.raises(ParameterError, match=r"^scan\.lines"):
+        check_job(RASTER.with_values("scan", lines=allowed + 1))
+
+
+def test_a_huge_raster_job_is_refused_alike_for_a_short_run_a_batch_and_the_full_job() -> None:
+    """simulate (a run of its start), a batch, and compare (the whole job) say the same."""
+    job = RASTER.with_values("scan", lines=10**9)
+    whole = job_duration(RASTER.with_values("scan", lines=10**6))  # far too long already
+    full = job.with_values("simulation", duration=whole)  # as compare runs a scenario
+    messages = []
+    for config, runs in ((job, 1), (job, 40), (full, 1)):
+        start = time.perf_counter()
+        with pytest.raises(ParameterError) as refused:
+            check_run(config, runs=runs, trajectory=False)
+        assert time.perf_counter() - start < 0.5
+        messages.append(str(refused.value).split(":")[0])
+    assert messages == ["scan.lines = 1000000000 is too large"] * 3
+    with pytest.raises(ParameterError, match=r"^scan\.lines = 1000000000 .*allowed: scan\.lines"):
+        simulate(job)
+
+
+def test_lines_past_the_end_of_a_run_do_not_change_it() -> None:
+    """Why refusing a job too long to run loses nothing: a run covers only its start."""
+    covered = 1.5 / job_duration(RASTER.with_values("scan", lines=1))  # lines the run reaches
+    few, many = (RASTER.with_values("scan", lines=n) for n in (int(covered) + 2, 10**5))
+    assert (simulate(few).data == simulate(many).data).all()
+
+
+def test_the_step_pattern_has_no_job_to_check() -> None:
+    check_job(PRESETS["mems"].with_values("scan", lines=10**9))

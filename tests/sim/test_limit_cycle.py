@@ -87,6 +87,42 @@ def test_a_sustained_noisy_sine_is_detected_with_its_frequency_and_amplitude() -
     assert stats.amp_ratio == pytest.approx(1.0, abs=4 * sigma / amp)
 
 
+@pytest.mark.parametrize(("ripple_hz", "ripple"), [(200.0, 0.03), (170.0, 0.05)])
+def test_a_cycle_with_a_few_percent_ripple_is_counted_once_per_period(
+    ripple_hz: float, ripple: float
+) -> None:
+    # A clean 1.25 Hz sine plus a fast ripple of 3-5% of its amplitude. The band is
+    # h = HYSTERESIS·σ with σ ≈ A/√2 (the ripple adds r²/2 to σ²: < 0.2%): h ≈ 0.35 A, far
+    # above the ripple's whole swing 2r ≤ 0.1 A, so the ripple can never carry x from +h
+    # back below -h: one upward crossing per period of the sine, a fraction
+    # asin(h/A)/(2π) ≈ 0.057 of a period after its upward zero crossing k/f. (A band at
+    # its floor, 0.1% of V_d = 0.017 A, lies inside the ripple, whose slope 2π·f_r·r
+    # beats the sine's 2π·f·A: the ripple crosses it again around every zero crossing.)
+    amp, freq = 3e-3, 1.25
+    e = amp * np.sin(2 * np.pi * freq * T) + ripple * amp * np.sin(2 * np.pi * ripple_hz * T)
+    (flag, f, a), stats = detect(e)
+    # The tail starts at phase frac(f · TAIL_START) = 0.42 (past the crest, the sine
+    # falling): x goes below -h before the first upward crossing, which is counted.
+    assert (freq * TAIL_START) % 1.0 == pytest.approx(0.4167, abs=1e-3)
+    lag = math.asin(0.5 / math.sqrt(2.0)) / (2 * np.pi)  # of a period: h/A = 0.5/√2
+    ks = np.arange(math.ceil(freq * TAIL_START), math.floor(freq * DURATION) + 1)
+    seen = ks[(ks + lag) / freq < DURATION]  # crossings of the level h before the last row
+    middle = TAIL_START + 0.5 * (DURATION - TAIL_START)
+    ends = (seen[2:] + lag) / freq  # the first two crossings only warm the statistics up
+    assert (stats.cycles, stats.first, stats.second) == (
+        ends.size,
+        int(np.sum(ends < middle)),
+        int(np.sum(ends >= middle)),
+    )
+    assert flag == 1.0
+    # As for the noisy sine: the first counted crossing, against a running mean over
+    # ~1.5 cycles, is off by up to 0.04 period: 0.4% over these 10 cycles.
+    assert f == pytest.approx(freq, rel=0.01)
+    # Half peak-to-peak of the sum: at least the sine's crest (the ripple adds at its
+    # crest, sampled 5+ times per ripple period), at most A + r.
+    assert amp < a <= amp * (1.0 + ripple)
+
+
 def test_a_decaying_sine_is_not_sustained() -> None:
     amp, freq, tau = 3e-3, 1.3, 10.0  # over half the tail (4.83 s) the envelope falls to 0.62
     e = amp * np.exp(-(T - TAIL_START) / tau) * np.sin(2 * np.pi * freq * T)

@@ -7,7 +7,12 @@ The rules come from the issue's text (≥ 30 s, 1 kHz with the causal hold, the
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
+import os
+import re
+import socket
+import time
 import tomllib
 from pathlib import Path
 
@@ -15,6 +20,7 @@ import pytest
 
 from cli_run import run
 from scanvib.config.params import PRESETS
+from scanvib.errors import ConfigError
 from scanvib.rig.scan import job_duration
 from scanvib.studies.compare import METHODS, run_compare
 from scanvib.suite import (
@@ -190,3 +196,136 @@ def test_a_nominal_table_gives_the_design_model(tmp_path: Path) -> None:
 def test_compare_without_out_or_list_is_refused(capsys: pytest.CaptureFixture[str]) -> None:
     code, stdout, err = run(capsys, "compare")
     assert code == 2 and err.count("\n") == 1 and "--out" in err and stdout == ""
+
+
+# --- issue 23: special entries, structure limits, content and control characters -------------
+
+
+def _special(folder: Path, kind: str) -> Path:
+    path = folder / "odd.toml"
+    if kind == "fifo":
+        os.mkfifo(path)
+    elif kind == "folder":
+        path.mkdir()
+    elif kind == "socket":
+        server = socket.socket(socket.AF_UNIX)
+        server.bind(str(path))
+        server.close()  # the socket file stays
+    else:
+        path.symlink_to(folder / "nowhere.toml")
+    return path
+
+
+@pytest.mark.parametrize(
+    ("kind", "problem"),
+    [("fifo", "is a FIFO (named pipe)"), ("folder", "is a folder"), ("socket", "is a socket"),
+     ("dangling", "cannot be read: No such file or directory")],
+)  # fmt: skip
+@pytest.mark.parametrize("listing", [True, False])
+def test_a_special_entry_of_a_scenario_folder_is_refused_unopened(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+    kind: str,
+    problem: str,
+    listing: bool,
+) -> None:
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "a_good.toml").write_text(SINE, encoding="utf-8")  # sorted before the odd one
+    odd = _special(mine, kind)
+    real_open = os.open
+    opened: list[str] = []
+
+    def spy(path: object, *args: object, **kw: object) -> int:
+        opened.append(os.fspath(path))  # type: ignore[arg-type]
+        return real_open(path, *args, **kw)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(os, "open", spy)
+    out = tmp_path / "out"
+    argv = ("--list",) if listing else (*SHORT, "--out", str(out))
+    start = time.perf_counter()
+    code, stdout, err = run(capsys, "compare", *argv, "--scenarios", str(mine))
+    assert time.perf_counter() - start < 30  # a FIFO never blocks
+    assert code == 2 and stdout == "" and not out.exists()
+    assert err == f"scanvib: error: scenario file {str(odd)!r} {problem}" + (
+        "; allowed: a regular file (every *.toml of the folder is read)\n"
+        if kind != "dangling"
+        else "\n"
+    )
+    assert not any(p.startswith(str(mine)) for p in opened)  # not even the good file
+
+
+def test_other_entries_of_a_scenario_folder_are_not_looked_at(tmp_path: Path) -> None:
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "sine.toml").write_text(SINE, encoding="utf-8")
+    os.mkfifo(mine / "notes.fifo")
+    (mine / "sub").mkdir()
+    (mine / "link.toml").symlink_to(mine / "sine.toml")  # a link to a file is a file
+    assert [s.name for s in read_scenarios(mine)][-2:] == ["link", "sine"]
+
+
+@pytest.mark.parametrize(
+    ("body", "problem"),
+    [
+        ("[plant]\nks_ms = " + "[" * 3000 + "]" * 3000, "nests values more than 32 deep"),
+        ("[sensors]\nseed = " + "9" * 5000, "holds an integer of more than 20 digits"),
+        ("[sensors]\nseed = " + "9" * 21, "holds an integer of 21 digits"),
+    ],
+)
+def test_deep_nesting_and_long_integers_in_a_scenario_are_one_refusal(
+    tmp_path: Path, body: str, problem: str
+) -> None:
+    path = tmp_path / "deep.toml"
+    path.write_text(SINE + body + "\n", encoding="utf-8")
+    with pytest.raises(ConfigError) as info:
+        read_scenario(path)
+    assert str(info.value) == (
+        f"scenario file {str(path)!r} {problem}; allowed: at most "
+        + ("32 levels" if "nests" in problem else "20 digits")
+    )
+
+
+def test_a_surface_file_that_is_not_a_plate_is_refused_without_its_content(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    secret = tmp_path / "shadow"
+    secret.write_text("root:$6$Kq3secret:19000:0:99999:7:::\ndaemon:*:1:\n", encoding="utf-8")
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "leak.toml").write_text(
+        f'[scenario]\ndescription = "x"\n[surface]\nprofile = "file"\nfile = "{secret}"\n',
+        encoding="utf-8",
+    )
+    code, stdout, err = run(capsys, "compare", *SHORT, "--scenarios", str(mine), "--scenario",
+                            "leak", "--out", str(tmp_path / "out"))  # fmt: skip
+    assert code == 2 and err.count("\n") == 1 and stdout == "", err
+    assert f"surface file {str(secret)!r} has no column x or h" in err
+    assert "Kq3secret" not in err and "$6$" not in err and "daemon" not in err
+
+
+def test_control_characters_and_bars_of_a_description_are_escaped_everywhere(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    raw = "weld\x1b[2J seams\r| every\x07 40 mm"
+    (mine / "esc.toml").write_text(
+        f"[scenario]\ndescription = {json.dumps(raw)}\n", encoding="utf-8"
+    )
+    (spec,) = [s for s in read_scenarios(mine) if s.name == "esc"]
+    assert spec.description == "weld\\x1b[2J seams\\r| every\\x07 40 mm"
+    code, out, _ = run(capsys, "compare", "--list", "--scenarios", str(mine))
+    assert code == 0 and not any(ch in out for ch in "\x1b\r\x07")
+    dest = tmp_path / "out"
+    code, _, err = run(capsys, "compare", *SHORT, "--scenarios", str(mine), "--scenario", "esc",
+                       "--method", "passive", "--out", str(dest))  # fmt: skip
+    assert code == 0, err
+    report = (dest / "report.md").read_text(encoding="utf-8")
+    assert not any(ch in report for ch in "\x1b\r\x07")
+    (row,) = [line for line in report.splitlines() if line.startswith("| esc | weld")]
+    cells = re.split(r"(?<!\\)\|", row)[1:-1]  # cells: split on the bars that are not escaped
+    header = next(line for line in report.splitlines() if line.startswith("| scenario | descr"))
+    assert len(cells) == header.count("|") - 1
+    assert cells[1].strip() == "weld\\\\x1b[2J seams\\\\r\\| every\\\\x07 40 mm"

@@ -649,10 +649,18 @@ def test_interrupted_sweep_resumes_and_reports_the_rows_in_the_file(
     assert files_in(parts) == ["chunk-0000000.csv", "chunk-0000001.csv"]
     assert not parted.exists() and not (tmp_path / "parted.csv.lock").exists()
     monkeypatch.setattr(sweep_module, "compute_chunk", original)
-    # A chunk that lost a row (a damaged file) is computed again, not counted.
+    # A chunk that lost a row (a damaged file) is refused, named, and left as it is ...
     lines = (parts / "chunk-0000001.csv").read_text().splitlines(keepends=True)
     (parts / "chunk-0000001.csv").write_text("".join(lines[:-1]))
+    damaged = (parts / "chunk-0000001.csv").read_bytes()
     capsys.readouterr()
+    assert main(argv) == 2
+    err = one_line_error(capsys)
+    assert "chunk-0000001.csv" in err and "damaged" in err, err
+    assert files_in(parts) == ["chunk-0000000.csv", "chunk-0000001.csv"]
+    assert (parts / "chunk-0000001.csv").read_bytes() == damaged and not parted.exists()
+    # ... and once the user removes it, as the message says, it is computed again.
+    (parts / "chunk-0000001.csv").unlink()
     assert main(argv) == 0
     printed = capsys.readouterr().out
     rows = read_rows(parted)
@@ -666,16 +674,26 @@ def test_interrupted_sweep_resumes_and_reports_the_rows_in_the_file(
     assert "already complete (14 runs)" in capsys.readouterr().out
 
 
-def test_files_of_the_user_in_the_parts_folder_are_kept(tmp_path: Path) -> None:
+def test_files_of_the_user_in_the_parts_folder_are_refused_and_kept(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / "s.csv"
     argv = ["sweep", *FAST, "--grid", "controller.beta=5,10,20", "--chunk-size", "1"]
     run_sweep_cli_interrupted([*argv, "--out", str(out)])
     parts = tmp_path / "s.csv.parts"
     (parts / "notes.txt").write_text("mine\n")
     (parts / "chunk-0000000.csv.bak").write_text("also mine\n")
+    capsys.readouterr()
+    for name in ("chunk-0000000.csv.bak", "notes.txt"):  # each named in turn, none removed
+        assert main([*argv, "--out", str(out)]) == 2
+        err = one_line_error(capsys)
+        assert f"s.csv.parts/{name}'" in err and "not a file the sweep writes" in err, err
+        assert (parts / name).exists() and not out.exists()
+        (parts / name).rename(tmp_path / name)
+    assert files_in(parts) == ["chunk-0000000.csv"]
     assert main([*argv, "--out", str(out)]) == 0
-    assert files_in(parts) == ["chunk-0000000.csv.bak", "notes.txt"]
-    assert (parts / "notes.txt").read_text() == "mine\n"
+    assert not parts.exists()
+    assert (tmp_path / "notes.txt").read_text() == "mine\n"
     assert len(read_rows(out)) == 3
 
 

@@ -2,12 +2,21 @@
 
 from __future__ import annotations
 
+import dataclasses
+import os
+import signal
+import time
+
+import psutil
 import pytest
 
 pytest.importorskip("panel")
 
+from scanvib.config.sources import apply
+from scanvib.errors import RunRefusedError
 from scanvib.ui.app import DesignPage, Worker
-from scanvib.ui.state import rig_from_preset
+from scanvib.ui.pool import STOPPED
+from scanvib.ui.state import error_line, rig_from_preset
 
 
 @pytest.fixture
@@ -64,3 +73,59 @@ def test_worker_runs_jobs_in_order() -> None:
         w.submit(seen.append, k)
     assert w.idle(5) and seen == [0, 1, 2, 3, 4]
     w.close()
+
+
+# --- the page over worker processes (issue 23, class 11) ---------------------------------------
+
+
+@pytest.fixture(scope="module")
+def pool():
+    from scanvib.ui.server import worker_pool
+
+    p = worker_pool()
+    yield p
+    p.shutdown(wait=True, cancel_futures=True)
+
+
+@pytest.fixture
+def pooled(pool):
+    rig = rig_from_preset("mems")
+    short = dataclasses.replace(rig, config=apply(rig.config, {"simulation": {"duration": 3.0}}))
+    p = DesignPage(short, pool)  # 3 s scans from the first run on
+    assert p._sim.idle(180)
+    assert p.status.object.startswith("done: "), p.status.object
+    yield p
+    p.close()
+
+
+def test_a_refused_run_crosses_the_pool_and_the_next_move_works(pooled: DesignPage, pool) -> None:
+    from scanvib.sim.simulate import simulate
+
+    pooled.gains["beta"].value = 10_000_000.0  # typed into β: refused by the run's preflight
+    assert pooled._sim.idle(120)
+    with pytest.raises(RunRefusedError) as caught:  # the library's own refusal, in this process
+        simulate(pooled.done.config)
+    assert pooled.status.object == error_line(caught.value)
+    assert "BrokenProcessPool" not in pooled.status.object and pool.restarts == 0
+    assert pooled.run is None and len(pooled.figs.runs.data["t"]) == 0  # no stale traces
+    assert pooled.metrics.object == ""
+    pooled.gains["beta"].value = 120.0
+    assert pooled._sim.idle(120)
+    assert pooled.status.object == "done: flat, 3 s" and pooled.shown.choice.beta == 120.0
+    assert len(pooled.figs.runs.data["t"]) > 0
+
+
+def test_a_killed_worker_is_said_and_the_next_run_works(pooled: DesignPage, pool) -> None:
+    pid = pool.submit(os.getpid).result(timeout=60)
+    os.kill(pid, signal.SIGKILL)
+    while psutil.pid_exists(pid) and psutil.Process(pid).status() != psutil.STATUS_ZOMBIE:
+        time.sleep(0.05)
+    restarts = pool.restarts
+    pooled.gains["beta"].value = 130.0
+    assert pooled._sim.idle(120)
+    assert pooled.status.object == STOPPED  # the status says so, no BrokenProcessPool
+    assert pooled.run is None and len(pooled.figs.runs.data["t"]) == 0
+    assert pool.restarts == restarts + 1
+    pooled.gains["beta"].value = 140.0  # run again: on the new workers
+    assert pooled._sim.idle(180)
+    assert pooled.status.object == "done: flat, 3 s" and pooled.shown.choice.beta == 140.0

@@ -225,6 +225,48 @@ def test_malformed_upload_shows_the_cli_error(page: Page, served, tmp_path: Path
     assert pages[-1].rig is rig
 
 
+def test_upload_names_are_never_paths(page: Page, served) -> None:
+    _, pages = served
+    n = analyses(page)
+    page.locator(".sv-upload input[type=file]").first.set_input_files(
+        {"name": "..", "mimeType": "application/toml", "buffer": b"[controller]\nbeta = 150.0\n"}
+    )  # the browser's name of the file is only a name: no IsADirectoryError, no traceback
+    page.locator(".sv-rig", has_text="file upload.toml").first.wait_for()
+    wait_analysis(page, n)
+    assert pages[-1].done.config.controller.beta == 150.0
+    from scanvib.gateway.reading import parse_toml
+
+    deep = "[plant]\nks_ms = " + "[" * 3000 + "]" * 3000 + "\n"
+    with pytest.raises(ValueError) as refused:  # the one reader's refusal of that text
+        parse_toml(deep, what="config file 'deep.toml'")
+    rig = pages[-1].rig
+    page.locator(".sv-upload input[type=file]").first.set_input_files(
+        {"name": "deep.toml", "mimeType": "application/toml", "buffer": deep.encode()}
+    )
+    page.locator(".sv-error", has_text=f"scanvib: error: {refused.value}").first.wait_for()
+    assert pages[-1].rig is rig
+
+
+def test_a_refused_run_is_shown_and_the_page_lives_on(page: Page, served) -> None:
+    """Issue 23: β = 10000000 broke the worker pool for every user (BrokenProcessPool)."""
+    _, pages = served
+    from scanvib.sim.simulate import simulate
+    from scanvib.ui.state import error_line
+
+    n = analyses(page)
+    enter(page, "beta", "10000000")
+    wait_analysis(page, n)
+    assert pages[-1].done.choice.beta == 10_000_000.0
+    with pytest.raises(ValueError) as refused:  # the library's refusal of that design
+        simulate(pages[-1].done.config)
+    page.locator(".sv-status pre", has_text=error_line(refused.value)).wait_for()
+    assert pages[-1].run is None  # the traces of the design before were cleared
+    enter(page, "beta", "120")
+    done = f"done: {pages[-1].done.scenario.name}, {pages[-1].done.config.simulation.duration:g} s"
+    page.locator(".sv-status pre", has_text=done).wait_for()
+    assert pages[-1].shown.choice.beta == 120.0 and pages[-1].run is not None
+
+
 def screenshot(out: Path = ROOT / "docs" / "images" / "ui.png") -> Path:
     """Serve the page, let its first run finish, and save a screenshot to ``out``."""
     from scanvib.ui.server import server, url

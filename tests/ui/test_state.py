@@ -164,3 +164,34 @@ def test_uploads_are_size_limited_and_parsed(tmp_path: Path, capsys) -> None:
         rig_from_upload("x.toml", b"[controller]\nbeta = \"__import__('os')\"\n")
     good = rig_from_upload("good.toml", b"[controller]\nbeta = 99.0\n")
     assert good.config.controller.beta == 99.0 and good.name == "file good.toml"
+
+
+@pytest.mark.parametrize(
+    ("client_name", "shown"),
+    [("..", "upload.toml"), (".", "upload.toml"), ("", "upload.toml"), ("/", "upload.toml"),
+     ("../../etc/passwd", "passwd"), ("C:\\Users\\me\\rig.toml", "rig.toml"),
+     ("a\x1b[2J\r.toml", "a\\x1b[2J\\r.toml"), ("x" * 500, "x" * 80)],
+)  # fmt: skip
+def test_an_upload_is_named_by_the_server_never_a_path(client_name: str, shown: str) -> None:
+    rig = rig_from_upload(client_name, b"[controller]\nbeta = 130.0\n")
+    assert rig.name == f"file {shown}" and rig.config.controller.beta == 130.0
+    with pytest.raises(ConfigError) as caught:
+        rig_from_upload(client_name, b"[controller\n")
+    assert str(caught.value).startswith(f"config file {shown!r} is malformed TOML")
+
+
+@pytest.mark.parametrize(
+    ("data", "why"),
+    [(b"[plant]\nks_ms = " + b"[" * 3000 + b"]" * 3000, "nests values more than 32 deep"),
+     (b"[controller]\nseed = " + b"7" * 5000, "holds an integer of more than 20 digits"),
+     (b"[simulation]\nseed = " + b"9" * 30, "holds an integer of 30 digits"),
+     (b"controller = 3\n", "the key controller outside a [section] table"),
+     (b"[controller]\nbeta = 1\x00\n", "is a binary file"),
+     (b"[controller]\nbeta = '\xff'\n", "is not UTF-8 text")],
+)  # fmt: skip
+def test_hostile_uploads_are_one_line_refusals(data: bytes, why: str) -> None:
+    with pytest.raises(ConfigError) as caught:
+        rig_from_upload("up.toml", data)
+    message = str(caught.value)
+    assert message.startswith("config file 'up.toml' ") and why in message
+    assert "\n" not in message and len(message) < 300  # one line, never the content

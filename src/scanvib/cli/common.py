@@ -18,6 +18,7 @@ from typing import Any, NoReturn
 from scanvib.config.effect import check_settings
 from scanvib.config.params import Config
 from scanvib.config.sources import Assembled, assemble
+from scanvib.gateway.text import printable
 from scanvib.io.files import Outputs, json_safe
 
 __all__ = [
@@ -30,6 +31,7 @@ __all__ = [
     "config_from_args",
     "json_line",
     "outputs_for",
+    "say",
     "warn",
 ]
 
@@ -159,7 +161,13 @@ def outputs_for(args: argparse.Namespace, config: Config, *extra: tuple[str, Any
 
 
 def warn(text: str) -> None:
-    print(f"scanvib: warning: {text}", file=sys.stderr)
+    """One ``scanvib: warning:`` line on stderr, control characters escaped."""
+    print(f"scanvib: warning: {printable(text)}", file=sys.stderr)
+
+
+def say(text: str) -> None:
+    """One line of a command's report on stdout (``wrote ...``), control characters escaped."""
+    print(printable(text))
 
 
 def json_line(obj: Any) -> str:

@@ -3,14 +3,114 @@
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
-from typing import Any
+import os
+from collections.abc import Callable, Sequence
+from typing import Any, NoReturn
 
 from scanvib.cli import rig, runs, studies, ui
 from scanvib.cli.common import Parser, add_parameter_flags
+from scanvib.errors import ConfigError
+from scanvib.gateway.text import printable
 from scanvib.version import __version__
 
-__all__ = ["add_scenario_flags", "build_parser"]
+__all__ = ["PATH_OPTIONS", "TextParser", "add_scenario_flags", "build_parser", "check_argv",
+           "path_text"]  # fmt: skip
+
+#: The arguments that name a file or folder (their ``dest``); an empty one is refused.
+PATH_OPTIONS = ("config", "out", "log", "input", "json", "samples", "scenario_dir", "report",
+                "logs")  # fmt: skip
+
+
+class TextParser(Parser):
+    """:class:`~scanvib.cli.common.Parser` whose one-line errors escape control characters.
+
+    argparse quotes some arguments raw (``unrecognized arguments: ...``), so a
+    token with ESC or CR would reach the terminal as it is.
+
+    Examples
+    --------
+    >>> import contextlib, io
+    >>> err = io.StringIO()
+    >>> with contextlib.redirect_stderr(err), contextlib.suppress(SystemExit):
+    ...     TextParser(prog="scanvib").parse_args(["\\x1b[2J"])
+    >>> err.getvalue()
+    'scanvib: error: unrecognized arguments: \\\\x1b[2J\\n'
+    """
+
+    def error(self, message: str) -> NoReturn:
+        super().error(printable(message))
+
+
+def path_text(what: str) -> Callable[[str], str]:
+    """The argparse ``type`` of a path argument: any text but the empty one.
+
+    ``Path("")`` is the current folder, so an empty ``--scenarios ''`` would
+    silently read ``.``: it is refused while the command line is parsed.
+
+    Examples
+    --------
+    >>> path_text("a folder name")("runs")
+    'runs'
+    >>> path_text("a folder name")("")
+    Traceback (most recent call last):
+    ...
+    argparse.ArgumentTypeError: '' is empty; allowed: a folder name
+    """
+
+    def check(text: str) -> str:
+        if text == "":
+            raise argparse.ArgumentTypeError(f"'' is empty; allowed: {what}")
+        return text
+
+    check.__name__ = "path"
+    return check
+
+
+def _mark_paths(parser: argparse.ArgumentParser) -> None:
+    """Give every path argument of ``parser`` the type :func:`path_text`."""
+    for action in parser._actions:  # argparse's list of a parser's arguments
+        if action.dest in PATH_OPTIONS and action.type is None:
+            folder = str(action.metavar or "").upper() == "DIR"
+            action.type = path_text("a folder name" if folder else "a file name")
+
+
+def check_argv(argv: Sequence[str]) -> None:
+    """Refuse a command-line argument that is not valid UTF-8 (one line naming its option).
+
+    Python decodes such bytes to lone surrogates (``surrogateescape``), which
+    no UTF-8 text (a sidecar, a report, the terminal) can hold; the command
+    line must be text.
+
+    Raises
+    ------
+    ConfigError
+        Naming the option (or the argument's position) and the bytes, escaped.
+
+    Examples
+    --------
+    >>> check_argv(["simulate", "--out", "ü.csv"])
+    >>> check_argv(["simulate", "--out", "\\udcff.csv"])
+    Traceback (most recent call last):
+    ...
+    scanvib.errors.ConfigError: --out '\\xff.csv' is not valid UTF-8; allowed: ...
+    """
+    for i, token in enumerate(argv):
+        try:
+            token.encode("utf-8")
+        except UnicodeEncodeError:
+            shown = printable(os.fsencode(token).decode("utf-8", "backslashreplace"))
+            if token.startswith("--") and "=" in token:
+                name, _, value = token.partition("=")
+                shown = printable(os.fsencode(value).decode("utf-8", "backslashreplace"))
+                where = printable(os.fsencode(name).decode("utf-8", "backslashreplace"))
+            elif i > 0 and argv[i - 1].startswith("-") and not token.startswith("-"):
+                where = printable(argv[i - 1])
+            else:
+                where = f"argument {i + 1}"
+            raise ConfigError(
+                f"{where} '{shown}' is not valid UTF-8; allowed: names and values in UTF-8 "
+                "(the command line is text)"
+            ) from None
 
 
 def add_scenario_flags(p: argparse.ArgumentParser, verb: str) -> None:
@@ -27,12 +127,12 @@ def add_scenario_flags(p: argparse.ArgumentParser, verb: str) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``scanvib`` command."""
-    parser = Parser(
+    parser = TextParser(
         prog="scanvib",
         description="Oscillation suppression for contact-scanning probes (Wang, Shu & Wang 2024).",
     )
     parser.add_argument("--version", action="version", version=f"scanvib {__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=TextParser)
 
     def command(
         name: str, handler: Callable[[argparse.Namespace], int], doc: str, preset: str = "paper"
@@ -240,4 +340,6 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--port", type=int, default=ui.DEFAULT_PORT, metavar="P",
                    help=f"port on 127.0.0.1 (default {ui.DEFAULT_PORT})")  # fmt: skip
     p.add_argument("--no-browser", action="store_true", help="do not open the browser")
+    for each in sub.choices.values():
+        _mark_paths(each)
     return parser

@@ -5,7 +5,14 @@ from __future__ import annotations
 import argparse
 import time
 
-from scanvib.cli.common import assembled_from_args, config_from_args, json_line, outputs_for, warn
+from scanvib.cli.common import (
+    assembled_from_args,
+    config_from_args,
+    json_line,
+    outputs_for,
+    say,
+    warn,
+)
 from scanvib.config.effect import check_settings
 from scanvib.errors import ParameterError
 
@@ -24,9 +31,9 @@ def cmd_design(args: argparse.Namespace) -> int:
     config, explicit = built.config, set(built.explicit)
     check_settings(config, explicit & DESIGN_SETS, fixed=DESIGN_SETS,
                    fixed_why="scanvib design chooses it")  # fmt: skip
+    outputs_for(args, config).file("--out", args.out)  # checked before the design is computed
     designed = design_config(config)
     check_settings(designed, explicit - DESIGN_SETS)  # what counts is the designed controller's
-    outputs_for(args, config).file("--out", args.out)
     rule = sample_rate_rule(designed)
     slowest = rule["max_real_part"]  # of the continuous loop
     w = designed.design
@@ -73,7 +80,7 @@ def cmd_testplan(args: argparse.Namespace) -> int:
     for part in info["parts"]:
         print(f"{part['start_s']:8.3f} .. {part['end_s']:8.3f} s  {part['name']}")
     lo, hi = info["predicted_travel_m"]
-    print(f"wrote {args.out}: {info['samples']} samples at {plan.limits['rate_hz']:g} Hz; "
+    say(f"wrote {args.out}: {info['samples']} samples at {plan.limits['rate_hz']:g} Hz; "
           f"predicted peak speed {info['predicted_peak_speed_m_s']:.4g} m/s, travel "
           f"{lo * 1e3:.1f} .. {hi * 1e3:.1f} mm, peak |u| {info['peak_input']:.4g}")  # fmt: skip
     return 0
@@ -102,10 +109,10 @@ def cmd_identify(args: argparse.Namespace) -> int:
     for name, est in result.estimates.items():
         print(f"{name:<6} = {est.value:.6g} ± {est.half_width:.2g} (95 %)")
     for note in result.notes:
-        print(f"note: {note}")
+        say(f"note: {note}")
     fit = result.fit
     print(f"fit: residual RMS {fit.rms:.4g} m/s² (noise {fit.sigma_rel:.4g}), R² {fit.r2:.4f}")
-    print(f"wrote {args.out}" + (f" and {len(written)} files to {args.report}" if written else "")
+    say(f"wrote {args.out}" + (f" and {len(written)} files to {args.report}" if written else "")
           + f" in {time.perf_counter() - start:.1f} s")  # fmt: skip
     return 0
 

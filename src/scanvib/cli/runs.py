@@ -8,7 +8,14 @@ import sys
 import time
 from pathlib import Path
 
-from scanvib.cli.common import assembled_from_args, config_from_args, json_line, outputs_for, warn
+from scanvib.cli.common import (
+    assembled_from_args,
+    config_from_args,
+    json_line,
+    outputs_for,
+    say,
+    warn,
+)
 from scanvib.config.effect import check_settings
 from scanvib.config.params import Config
 from scanvib.config.sources import to_toml
@@ -37,7 +44,7 @@ def cmd_paper(args: argparse.Namespace) -> int:
     written = write_study(study, config, args.out)
     for claim in study.claims:
         print(f"[{'ok' if claim.holds else 'FAILED'}] {claim.text}  ({claim.measured})")
-    print(f"wrote {len(written)} files to {args.out} in {time.perf_counter() - start:.2f} s")
+    say(f"wrote {len(written)} files to {args.out} in {time.perf_counter() - start:.2f} s")
     return 0
 
 
@@ -150,7 +157,7 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         rest = lc.get("from_rest")
         reached = "" if rest is None else f"; reached from rest: {rest['sustained']}"
         print(f"limit cycle ({lc['loop']} loop, {lc['method']}): {cycle}{reached}")
-    print(
+    say(
         f"wrote {json_path}"
         + (f" and {len(analysis['files'])} files to {args.out}" if args.out is not None else "")
     )
@@ -168,7 +175,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     outputs = outputs_for(args, config, ("--samples", args.samples))
     out = outputs.file("--out", args.out, sidecar=True)
     outputs.file("the sweep's lock file", lock_path(out))
-    outputs.folder("the sweep's parts folder", parts_dir(out))
+    outputs.folder("the sweep's parts folder", parts_dir(out), create=False)  # the sweep makes it
     start = time.perf_counter()
     if bool(args.grid) == (args.samples is not None):
         raise ConfigError("give --grid (repeatable) or --samples FILE.csv, not both or neither")
@@ -188,10 +195,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     except ScanvibError as exc:
         raise with_flags(exc, grid_flags(args.grid, axes)) from None
     if report.already_complete:
-        print(f"{args.out} is already complete ({report.n_runs} runs); nothing to do")
+        say(f"{args.out} is already complete ({report.n_runs} runs); nothing to do")
         return 0
     resumed = f", {report.resumed} chunks resumed" if report.resumed else ""
-    print(
+    say(
         f"wrote {report.n_runs} runs to {args.out} ({report.n_chunks} chunks{resumed}, "
         f"{report.diverged} diverged/failed) in {time.perf_counter() - start:.2f} s"
     )
@@ -278,7 +285,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
                                                               strict=True))  # fmt: skip
     print(f"chosen ({family}): {values}")
     confirmed = f", best {len(result.confirmed)} on {spec.seeds + spec.confirm} seeds"
-    print(
+    say(
         f"wrote {args.out} ({result.evaluations} candidates x {len(spec.scenarios)} scenarios "
         f"x {spec.seeds} seeds{confirmed if spec.confirm else ''}) in "
         f"{time.perf_counter() - start:.1f} s"

@@ -6,7 +6,7 @@ import argparse
 import sys
 import time
 
-from scanvib.cli.common import assembled_from_args, config_from_args, outputs_for
+from scanvib.cli.common import assembled_from_args, config_from_args, outputs_for, say
 from scanvib.config.effect import check_settings
 
 __all__ = ["cmd_compare", "cmd_experiment", "cmd_export_c", "cmd_robustness"]
@@ -36,7 +36,7 @@ def cmd_experiment(args: argparse.Namespace) -> int:
         m_c, m_p = exp.metrics[ctrl], exp.metrics[pas]
         print(f"{label}: vib_rms {m_c['vib_rms']:.4g} m/s² controlled, {m_p['vib_rms']:.4g} "
               f"passive, reduction {m_c['reduction_db']:+.2f} dB")  # fmt: skip
-    print(f"wrote {len(written)} files to {args.out} in {time.perf_counter() - start:.2f} s")
+    say(f"wrote {len(written)} files to {args.out} in {time.perf_counter() - start:.2f} s")
     return 0
 
 
@@ -69,7 +69,7 @@ def cmd_robustness(args: argparse.Namespace) -> int:
         if pct[name]["p50"] is not None:  # None: no run finished
             print(f"{name}: p5 {pct[name]['p5']:.4g}, median {pct[name]['p50']:.4g}, "
                   f"p95 {pct[name]['p95']:.4g}")  # fmt: skip
-    print(f"wrote {len(written)} files to {args.out} in {time.perf_counter() - start:.2f} s")
+    say(f"wrote {len(written)} files to {args.out} in {time.perf_counter() - start:.2f} s")
     return 130 if study.interrupted else 0
 
 
@@ -111,15 +111,14 @@ def cmd_compare(args: argparse.Namespace) -> int:
         print(f"{s.name}: recommended {pick or 'none'}"
               + (f" (vib_rms {m['vib_rms']:.4g} m/s², finished at {m['finish_time']:.4g} s)"
                  if pick else ""))  # fmt: skip
-    print(f"wrote {len(written)} files to {args.out} in {time.perf_counter() - start:.2f} s")
+    say(f"wrote {len(written)} files to {args.out} in {time.perf_counter() - start:.2f} s")
     return 0
 
 
 def cmd_export_c(args: argparse.Namespace) -> int:
-    import json
-
     from scanvib.cli.parsing import parse_sample_rate
     from scanvib.export.c import MANIFEST, export_c
+    from scanvib.gateway.reading import read_json
 
     config = config_from_args(args)
     outputs_for(args, config).folder("--out", args.out)
@@ -131,11 +130,11 @@ def cmd_export_c(args: argparse.Namespace) -> int:
     for note in vectors.notes:
         print(f"note: {note}")
     n = vectors.summary
-    print(f"wrote {len(written)} files to {args.out} ({args.precision}, "
+    say(f"wrote {len(written)} files to {args.out} ({args.precision}, "
           f"{vectors.config.controller.sample_rate:g} Hz): {n['samples']} vectors, "
           f"{n['saturated']} saturated, {n['fault_flagged']} fault-flagged")  # fmt: skip
     manifest = next(path for path in written if path.name == MANIFEST)
-    check = json.loads(manifest.read_text(encoding="utf-8"))["self_check"]
+    check = read_json(manifest, what=f"export manifest {str(manifest)!r}")["self_check"]
     how = check["method"] + (f", {check['emulated_because']}" if check["emulated_because"] else "")
     print(f"self-check: PASS, max error {check['max_error']:.3g} ({how}); again: cd {args.out} "
           "&& cc -std=c99 -O2 -o test_vectors test_vectors.c scanvib_ctrl.c -lm && "

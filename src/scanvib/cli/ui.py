@@ -1,4 +1,12 @@
-"""``scanvib ui``: the design page in the browser (:mod:`scanvib.ui`), on 127.0.0.1 only."""
+"""``scanvib ui``: the design page in the browser (:mod:`scanvib.ui`), on 127.0.0.1 only.
+
+The server runs until it is told to stop: Ctrl-C (SIGINT), SIGTERM (``kill``, a
+service manager) or SIGHUP (its terminal closed). Each is the normal way to end a
+server, so each stops it and every worker process and exits 0 after the line
+``scanvib ui: stopped`` (:func:`scanvib.ui.server.serve`). Only a signal while the
+command is still loading Panel, before anything was started, ends it as any interrupted
+command ends (130 or 143, :mod:`scanvib_launch`).
+"""
 
 from __future__ import annotations
 
@@ -15,7 +23,8 @@ DEFAULT_PORT = 5006
 
 
 def cmd_ui(args: argparse.Namespace) -> int:
-    """Serve the page for the configuration of the parameter flags until Ctrl-C (exit 0)."""
+    """Serve the page for the configuration of the parameter flags until Ctrl-C, SIGTERM or
+    SIGHUP (exit 0)."""
     from scanvib.suite import SUITE_BASE
 
     config = config_from_args(args, SUITE_BASE)

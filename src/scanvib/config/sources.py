@@ -21,6 +21,7 @@ import tomli_w
 from scanvib.config.params import PRESETS, SECTIONS, Config, section_fields
 from scanvib.config.validation import coerce_value
 from scanvib.errors import ConfigError
+from scanvib.gateway.reading import check_structure, parse_toml, read_toml
 
 __all__ = [
     "MAX_CONFIG_BYTES",
@@ -69,6 +70,12 @@ def _check_key(section: str, name: str) -> None:
         raise ConfigError(f"unknown key {section}.{name}; allowed in [{section}]: {allowed}")
 
 
+def _kind(value: object) -> str:
+    """What a misplaced value is, for a message ("a list", "a str"), without its content."""
+    name = type(value).__name__
+    return f"an {name}" if name[:1] in "aeiou" else f"a {name}"
+
+
 def apply(base: Config, values: dict[str, dict[str, Any]]) -> Config:
     """Apply nested ``{section: {key: value}}`` values on top of ``base``.
 
@@ -83,7 +90,9 @@ def apply(base: Config, values: dict[str, dict[str, Any]]) -> Config:
         if section not in SECTIONS:
             _check_key(section, "")
         if not isinstance(entries, dict):
-            raise ConfigError(f"[{section}] must be a table of keys, got {entries!r}")
+            raise ConfigError(
+                f"[{section}] must be a table of keys, got {_kind(entries)}; allowed: a table"
+            )
         for name in entries:
             _check_key(section, name)
     # Build all sections before validating cross-field rules of each.
@@ -96,43 +105,47 @@ def apply(base: Config, values: dict[str, dict[str, Any]]) -> Config:
 def load_toml(path: str | Path) -> dict[str, dict[str, Any]]:
     """Read a configuration TOML file into nested dicts (not yet validated).
 
-    The file must be UTF-8 (a leading byte-order mark is accepted) and at most
-    :data:`MAX_CONFIG_BYTES`; it is read once, never executed.
+    The file is read through the one way in
+    (:func:`scanvib.gateway.reading.read_toml`): a regular file (a folder, FIFO,
+    socket or device is refused by its type before it is opened), at most
+    :data:`MAX_CONFIG_BYTES`, UTF-8 (a leading byte-order mark is accepted),
+    nesting at most :data:`scanvib.gateway.reading.MAX_DEPTH` deep and integers
+    of at most 20 digits; it is read once, never executed.
+
+    Examples
+    --------
+    >>> try:
+    ...     load_toml(".")
+    ... except ConfigError as exc:
+    ...     print(exc)
+    config file '.' is a folder; allowed: a TOML file
     """
-    path = Path(path)
-    name = str(path)
-    try:
-        if path.is_dir():
-            raise ConfigError(f"config file {name!r} is a folder; allowed: a TOML file")
-        with path.open("rb") as handle:
-            raw = handle.read(MAX_CONFIG_BYTES + 1)
-    except OSError as exc:
-        raise ConfigError(f"config file {name!r} cannot be read: {exc.strerror}") from None
-    if len(raw) > MAX_CONFIG_BYTES:
-        raise ConfigError(
-            f"config file {name!r} is larger than {MAX_CONFIG_BYTES} bytes; "
-            "allowed: a TOML configuration of at most 1 MiB"
-        )
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ConfigError(
-            f"config file {name!r} is not UTF-8 text (byte {exc.start}); allowed: a UTF-8 TOML file"
-        ) from None
-    try:
-        return tomllib.loads(text.removeprefix("\ufeff"))
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"config file {name!r} is malformed TOML: {exc}") from None
+    return read_toml(path, what=f"config file {str(path)!r}", max_bytes=MAX_CONFIG_BYTES)
 
 
 def parse_value(text: str) -> Any:
     """Parse an override value as one TOML value, or take it as a bare string.
 
+    The value is held to the limits of a TOML file (nesting at most
+    :data:`scanvib.gateway.reading.MAX_DEPTH` deep, integers of at most 20
+    digits), so ``[[[...]]]`` 3000 deep or a 5000-digit integer is one refusal.
+
     Raises
     ------
     ConfigError
         If ``text`` holds a line break or another control character (it could
-        smuggle more keys into the TOML line).
+        smuggle more keys into the TOML line), nests too deep or holds too
+        long an integer.
+
+    Examples
+    --------
+    >>> parse_value("[1, 2]"), parse_value("fast")
+    ([1, 2], 'fast')
+    >>> try:
+    ...     parse_value("[" * 3000 + "]" * 3000)
+    ... except ConfigError as exc:
+    ...     print(exc)
+    override value nests values more than 32 deep; allowed: at most 32 levels
     """
     bad = next((ch for ch in text if (ord(ch) < 0x20 and ch != "\t") or ord(ch) == 0x7F), None)
     if bad is not None:
@@ -140,10 +153,15 @@ def parse_value(text: str) -> Any:
             f"override value {text!r} holds the control character {bad!r}; "
             "allowed: one TOML value on one line"
         )
+    line = f"v = {text}"
     try:
-        parsed = tomllib.loads(f"v = {text}")
+        parsed = tomllib.loads(line)
     except tomllib.TOMLDecodeError:
         return text
+    except (RecursionError, ValueError):  # too deep, or an integer beyond Python's limit
+        parse_toml(line, what="override value")  # raises the one way in's refusal
+        raise  # pragma: no cover - parse_toml refused it above
+    check_structure(parsed, what="override value")
     if set(parsed) != {"v"}:  # pragma: no cover - impossible without a line break
         raise ConfigError(f"override value {text!r} is not one value; allowed: one TOML value")
     return parsed["v"]
@@ -181,7 +199,9 @@ class Assembled:
 def _merge(values: dict[str, dict[str, Any]], new: Mapping[str, Any]) -> None:
     for section, entries in new.items():
         if not isinstance(entries, Mapping):
-            raise ConfigError(f"[{section}] must be a table of keys, got {entries!r}")
+            raise ConfigError(
+                f"[{section}] must be a table of keys, got {_kind(entries)}; allowed: a table"
+            )
         values.setdefault(section, {}).update(entries)
 
 
@@ -299,11 +319,16 @@ def _nested(
         if "." not in key and isinstance(value, Mapping):  # {"controller": {"beta": 10}}
             for name, entry in value.items():
                 section, name = split_key(f"{key}.{name}")
-                nested.setdefault(section, {})[name] = entry
+                nested.setdefault(section, {})[name] = _bounded(f"{section}.{name}", entry)
         else:
             section, name = split_key(key)
-            nested.setdefault(section, {})[name] = value
+            nested.setdefault(section, {})[name] = _bounded(key, value)
     return nested, items
+
+
+def _bounded(key: str, value: Any) -> Any:
+    """``value`` held to the limits of a TOML file (nesting depth, integer length)."""
+    return check_structure(value, what=f"overrides {key!r}")
 
 
 def load_config(

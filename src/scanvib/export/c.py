@@ -7,7 +7,10 @@ through :class:`scanvib.discrete.controller.Controller`, which must reproduce ev
 
 Saturation must be in the vectors: with ``actuator.u_max = inf`` the export sets u_max
 to half the test run's peak |u| (2 digits) and says so; a finite u_max the run does not
-reach scales the test run's speed command (an input, not a design constant) up.
+reach scales the test run's speed command (an input, not a design constant) up. A u_max
+so large that the scaled run would leave ``simulation.divergence_bound`` is refused
+(ParameterError naming ``actuator.u_max``), as is one that no sampled run can reach
+(:func:`scanvib.sim.preflight.saturation_refusal`, the rule ``simulate`` applies too).
 
 Before it reports success the export replays its own vectors through its C
 (:func:`scanvib.export.selfcheck.self_check`: compiled where a C compiler is found, else
@@ -40,11 +43,11 @@ from scanvib.config.params import MEMS_SENSORS, Config
 from scanvib.discrete.controller import Controller
 from scanvib.discrete.sample_rate import check_sample_rate
 from scanvib.discrete.sampled import DiscreteDesign, design_discrete
-from scanvib.errors import OutputError, ParameterError
+from scanvib.errors import OutputError, ParameterError, SimulationError
 from scanvib.export import templates as tpl
 from scanvib.export.selfcheck import refuse, self_check
 from scanvib.export.templates import Precision
-from scanvib.io.files import csv_text, prepare_dir, provenance, write_json, write_text
+from scanvib.io.files import batch, csv_text, prepare_dir, provenance, write_json, write_text
 from scanvib.rig import sensors
 from scanvib.sim.budget import check_run
 from scanvib.sim.hybrid import SAMPLE_COLUMNS
@@ -139,28 +142,52 @@ class Vectors:
                 "peak_abs_u": float(np.max(np.abs(d[:, 5])))}  # fmt: skip
 
 
-def _run(scenario: Config) -> tuple[np.ndarray, float]:
-    samples = np.asarray(simulate(scenario).samples)  # a sampled run records them
-    return samples, float(np.max(np.abs(samples[:, -1])))
+def _run(scenario: Config) -> tuple[np.ndarray, float, float]:
+    """The samples of the vector run, its peak |u| and its largest |plant state|."""
+    result = simulate(scenario)
+    samples = np.asarray(result.samples)  # a sampled run records them
+    states = max(float(np.max(np.abs(result[name])))
+                 for name in ("drive_pos", "drive_vel", "rel_pos", "rel_vel"))  # fmt: skip
+    return samples, float(np.max(np.abs(samples[:, -1]))), states
+
+
+def _unreachable(u_max: float, speed: float, reach: float, why: str) -> ParameterError:
+    """The refusal of a finite u_max the vector run cannot be scaled up to reach."""
+    return ParameterError(
+        f"actuator.u_max = {u_max:g} cannot be reached by the export's test run: its speed "
+        f"command would have to be {speed:.3g} m/s, {why}; allowed: actuator.u_max <= about "
+        f"{reach:.2g} (the test run scaled up stays within simulation.divergence_bound), or "
+        "inf (the export then picks half the test run's peak |u|)"
+    )
 
 
 def make_vectors(config: Config) -> Vectors:
     """Run the vector scenario of ``config``; replay it through :class:`Controller`."""
     notes: list[str] = []
     scenario = vector_scenario(config)
-    samples, peak = _run(scenario)
+    samples, peak, states = _run(scenario)
     u_max = config.actuator.u_max
     if not math.isfinite(u_max):
         u_max = float(f"{0.5 * peak:.2g}")
         config, scenario = (c.with_values("actuator", u_max=u_max) for c in (config, scenario))
         notes.append(f"actuator.u_max was inf: exported with u_max = {u_max:g}, half the test "
                      f"run's peak |u| {peak:.3g} (set it: --set actuator.u_max=U)")  # fmt: skip
-        samples, peak = _run(scenario)
+        samples, peak, _ = _run(scenario)
     elif peak < u_max and config.controller.kind != "passive":
-        speed = scenario.reference.speed * 2.0 * u_max / peak
+        scale = 2.0 * u_max / peak
+        speed = scenario.reference.speed * scale
+        # The loop is linear but for bounded terms (friction, plate): its states scale with
+        # the speed command, so the scaled run stays in the bound while scale·states does.
+        bound = scenario.simulation.divergence_bound
+        reach = 0.5 * peak * bound / states if states > 0 else math.inf
+        if u_max > reach:
+            raise _unreachable(u_max, speed, reach, "at which it would leave the bound")
         scenario = scenario.with_values("reference", speed=speed)
         notes.append(f"the test run commands {speed:.4g} m/s to reach u_max = {u_max:g}")
-        samples, peak = _run(scenario)
+        try:
+            samples, peak, _ = _run(scenario)
+        except SimulationError as exc:
+            raise _unreachable(u_max, speed, reach, f"at which it diverges ({exc})") from None
     design = design_discrete(config)
     if design_id(design) != design_id(design_discrete(scenario)):  # pragma: no cover
         raise AssertionError("the vector scenario changed the design")
@@ -298,8 +325,6 @@ def export_c(
         f"fault-flag mismatches {check.mismatches}"
     )
     texts[README] = render_readme(v, design, prec, info, rate_check)
-    folder = prepare_dir(out)
-    written = [write_text(folder / name, text) for name, text in texts.items()]
     manifest = provenance(
         v.config, command="scanvib export-c", precision=prec.name, design_id=ident,
         sample_rate_hz=rate, tolerance=prec.tolerance, u_floor=prec.floor * design.u_max,
@@ -310,7 +335,10 @@ def export_c(
         self_check={**check.to_dict(), "emulated_because": why},
         sha256={name: hashlib.sha256(text.encode()).hexdigest() for name, text in texts.items()},
     )  # fmt: skip
-    written.append(write_json(folder / MANIFEST, manifest))
+    folder = prepare_dir(out)
+    with batch():  # the 7 files renamed together at the end: a failed export leaves none
+        written = [write_text(folder / name, text) for name, text in texts.items()]
+        written.append(write_json(folder / MANIFEST, manifest))
     return written, v
 
 

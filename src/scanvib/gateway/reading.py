@@ -37,10 +37,12 @@ config file 'deep.toml' nests values more than 32 deep; allowed: at most 32 leve
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import stat
 import tomllib
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -52,7 +54,9 @@ __all__ = [
     "MAX_TOML_BYTES",
     "check_structure",
     "decode_text",
+    "file_digest",
     "file_kind",
+    "on_read",
     "parse_json",
     "parse_toml",
     "read_bytes",
@@ -95,6 +99,88 @@ def _reason(exc: OSError) -> str:
     return exc.strerror or type(exc).__name__
 
 
+#: Called with (path, what) for every file :func:`read_bytes` opens (see :func:`on_read`).
+_READ_HOOKS: list[Callable[[str, str], None]] = []
+
+
+def on_read(hook: Callable[[str, str], None]) -> Callable[[str, str], None]:
+    """Register ``hook(path, what)``, called for every file this module opens for reading.
+
+    This room sits below every other one and imports none of them; a room
+    above that must know each file a command reads registers here instead:
+    :mod:`scanvib.io.files` records each one as an input of the current
+    command, so that no output can replace it. A hook is registered once
+    (registering it again does nothing) and must not raise.
+
+    Examples
+    --------
+    >>> seen = []
+    >>> hook = on_read(lambda path, what: seen.append(what))
+    >>> try:
+    ...     read_bytes(__file__, what="this module", max_bytes=1 << 20) and seen[-1]
+    ... finally:
+    ...     _READ_HOOKS.remove(hook)
+    'this module'
+    """
+    if hook not in _READ_HOOKS:
+        _READ_HOOKS.append(hook)
+    return hook
+
+
+def _blocks(
+    path: str | os.PathLike[str],
+    what: str,
+    max_bytes: int,
+    error: type[ScanvibError],
+    allowed: str,
+) -> Iterator[bytes]:
+    """The blocks of a regular file of at most ``max_bytes``: every check of :func:`read_bytes`.
+
+    The type is checked before the open and again on the descriptor (opened
+    non-blocking, so a file swapped for a FIFO cannot hang), the read hooks
+    are called, the size is checked before the first read, and a file that
+    grows while it is read is refused after its last block.
+    """
+    try:
+        info = os.stat(path)
+    except (OSError, ValueError) as exc:  # ValueError: a NUL byte in the name
+        reason = _reason(exc) if isinstance(exc, OSError) else "the name holds a NUL byte"
+        raise error(f"{what} cannot be read: {reason}") from None
+    kind = file_kind(info.st_mode)
+    if kind is not None:
+        raise error(f"{what} is {kind}; allowed: {allowed}")
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    except OSError as exc:
+        raise error(f"{what} cannot be read: {_reason(exc)}") from None
+    total = 0
+    try:
+        info = os.fstat(fd)
+        kind = file_kind(info.st_mode)
+        if kind is not None:  # swapped between the check and the open
+            raise error(f"{what} is {kind}; allowed: {allowed}")
+        for hook in _READ_HOOKS:  # an input of the current command (scanvib.io.files)
+            hook(os.fspath(path), what)
+        if info.st_size > max_bytes:
+            raise error(
+                f"{what} is larger than {max_bytes} bytes ({info.st_size}); "
+                f"allowed: at most {max_bytes} bytes"
+            )
+        while total <= max_bytes:
+            block = os.read(fd, min(1 << 20, max_bytes + 1 - total))
+            if not block:
+                break
+            total += len(block)
+            if total <= max_bytes:
+                yield block
+    except OSError as exc:
+        raise error(f"{what} cannot be read: {_reason(exc)}") from None
+    finally:
+        os.close(fd)
+    if total > max_bytes:
+        raise error(f"{what} grew while it was read; allowed: a file that is not being written")
+
+
 def read_bytes(
     path: str | os.PathLike[str],
     *,
@@ -131,42 +217,7 @@ def read_bytes(
     ...     print(exc)
     log '.' is a folder; allowed: a regular file
     """
-    try:
-        info = os.stat(path)
-    except (OSError, ValueError) as exc:  # ValueError: a NUL byte in the name
-        reason = _reason(exc) if isinstance(exc, OSError) else "the name holds a NUL byte"
-        raise error(f"{what} cannot be read: {reason}") from None
-    kind = file_kind(info.st_mode)
-    if kind is not None:
-        raise error(f"{what} is {kind}; allowed: {allowed}")
-    try:
-        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
-    except OSError as exc:
-        raise error(f"{what} cannot be read: {_reason(exc)}") from None
-    try:
-        info = os.fstat(fd)
-        kind = file_kind(info.st_mode)
-        if kind is not None:  # swapped between the check and the open
-            raise error(f"{what} is {kind}; allowed: {allowed}")
-        if info.st_size > max_bytes:
-            raise error(
-                f"{what} is larger than {max_bytes} bytes ({info.st_size}); "
-                f"allowed: at most {max_bytes} bytes"
-            )
-        chunks, total = [], 0
-        while total <= max_bytes:
-            chunk = os.read(fd, min(1 << 20, max_bytes + 1 - total))
-            if not chunk:
-                break
-            chunks.append(chunk)
-            total += len(chunk)
-    except OSError as exc:
-        raise error(f"{what} cannot be read: {_reason(exc)}") from None
-    finally:
-        os.close(fd)
-    if total > max_bytes:
-        raise error(f"{what} grew while it was read; allowed: a file that is not being written")
-    return b"".join(chunks)
+    return b"".join(_blocks(path, what, max_bytes, error, allowed))
 
 
 def decode_text(raw: bytes, *, what: str, error: type[ScanvibError] = ConfigError) -> str:
@@ -233,15 +284,21 @@ def check_structure(value: Any, *, what: str, error: type[ScanvibError] = Config
             children = item.values() if isinstance(item, dict) else item
             stack.extend((child, depth + 1) for child in children)
         elif (
-            isinstance(item, int)
-            and not isinstance(item, bool)
-            and abs(item) >= 10**MAX_INT_DIGITS
+            isinstance(item, int) and not isinstance(item, bool) and abs(item) >= 10**MAX_INT_DIGITS
         ):
             raise error(
-                f"{what} holds an integer of {len(str(abs(item)))} digits; "
+                f"{what} holds an integer of {_digits(item)} digits; "
                 f"allowed: at most {MAX_INT_DIGITS} digits"
             )
     return value
+
+
+def _digits(number: int) -> str:
+    """How many digits ``number`` has, as text; beyond Python's ``str`` limit, "more than 20"."""
+    try:
+        return str(len(str(abs(number))))
+    except ValueError:  # more digits than int -> str converts (sys.get_int_max_str_digits)
+        return f"more than {MAX_INT_DIGITS}"
 
 
 def _too_deep(what: str, error: type[ScanvibError]) -> ScanvibError:
@@ -338,3 +395,34 @@ def read_json(
     what = what or f"file {str(Path(path))!r}"
     text = read_text(path, what=what, max_bytes=max_bytes, error=error, allowed="a JSON file")
     return parse_json(text, what=what, error=error)
+
+
+def file_digest(
+    path: str | os.PathLike[str],
+    *,
+    what: str,
+    max_bytes: int,
+    error: type[ScanvibError] = ConfigError,
+    allowed: str = "a regular file",
+) -> tuple[str, int]:
+    """The SHA-256 (hex) and size of a regular file, read in blocks, never held whole.
+
+    The checks of :func:`read_bytes` (a regular file by type before and after
+    the non-blocking open, the size limit on the descriptor, a growing file
+    refused), for a file too large to read into memory: a finished sweep table
+    checked against the digest its manifest recorded.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     path = Path(folder) / "t.csv"
+    ...     _ = path.write_bytes(b"abc")
+    ...     file_digest(path, what="table 't.csv'", max_bytes=3)[0][:16]
+    'ba7816bf8f01cfea'
+    """
+    digest, total = hashlib.sha256(), 0
+    for block in _blocks(path, what, max_bytes, error, allowed):
+        digest.update(block)
+        total += len(block)
+    return digest.hexdigest(), total

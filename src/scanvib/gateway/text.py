@@ -58,11 +58,17 @@ def printable(text: str) -> str:
 
 
 def markdown_cell(text: str) -> str:
-    """``text`` for one cell of a Markdown table: :func:`printable`, and ``|`` escaped.
+    """``text`` for one cell of a Markdown table: :func:`printable`, ``\\`` and ``|`` escaped.
+
+    A backslash is doubled as well: a cell that ends in one would otherwise
+    escape the ``|`` that closes it (``a\\`` then ``|`` reads as ``a|``), and
+    the table would lose a column. Rendered, ``\\\\`` shows as one backslash.
 
     Examples
     --------
     >>> markdown_cell("flat | rough\\n")
-    'flat \\\\| rough\\\\n'
+    'flat \\\\| rough\\\\\\\\n'
+    >>> markdown_cell("C:\\\\") + "|"
+    'C:\\\\\\\\|'
     """
-    return printable(text).replace("|", "\\|")
+    return printable(text).replace("\\", "\\\\").replace("|", "\\|")

@@ -30,11 +30,15 @@ accepted.
 Refused with a one-line :class:`LogError` (a :class:`~scanvib.errors.ConfigError`):
 an unreadable, empty, binary or non-UTF-8 file, one that is not a regular
 file, a file too big to read on this machine (its size is checked with
-:func:`scanvib.sim.budget.check_cost` before it is read), a missing column, a row
-with the wrong number of fields, a non-numeric or non-finite (NaN, inf)
-value, a value outside the physical range of its column
+:func:`scanvib.sim.budget.check_cost` before it is read), a missing column, a column
+whose name the header holds twice (two ``head_acc``, two ``t``: which one is
+meant?), two names mapped to one column (``--columns head_acc=drive_acc``), a
+row with the wrong number of fields, a cell that is not a plain decimal number
+(``1_000``, ``0x10``, Unicode digits: :func:`scanvib.io.tables.parse_number`),
+a non-finite (NaN, inf) value, a value outside the physical range of its column
 (:data:`VALUE_LIMITS`), time that does not increase, a gap of more than
-:data:`MAX_GAP` median steps, and too few rows.
+:data:`MAX_GAP` median steps, and too few rows. No refusal quotes the file's
+content: a cell is named by its row and column.
 
 Physical ranges (:data:`VALUE_LIMITS`, |value| at most): t 1e7 s (116 days),
 u 1e6 input units, drive_vel 100 m/s, drive_acc and head_acc 1e5 m/s²
@@ -64,6 +68,7 @@ __all__ = [
     "BYTES_PER_FILE_BYTE",
     "DEFAULT_LIMIT",
     "LOG_COLUMNS",
+    "LOG_MESSAGES",
     "MAX_GAP",
     "MAX_RATE",
     "MIN_RATE",
@@ -116,6 +121,15 @@ MIN_RATE = 10.0
 BYTES_PER_FILE_BYTE = 16.0
 #: Compute time of reading a CSV, per byte of file, s (about 3x the measured rate).
 SECONDS_PER_FILE_BYTE = 3e-7
+
+
+#: The wording of the log's own refusals (the others: :data:`scanvib.io.tables.MESSAGES`).
+LOG_MESSAGES = {
+    "same_column": (
+        "{where}: {name} and {other} would both be read from the column {column!r}; "
+        "allowed: a column of its own for each"
+    ),
+}
 
 
 class LogError(ConfigError):
@@ -183,7 +197,21 @@ class Log:
 
 
 def parse_columns(items: Sequence[str] | None) -> dict[str, str]:
-    """``["head_acc=accel_x", ...]`` → ``{"head_acc": "accel_x", ...}`` (checked)."""
+    """``["head_acc=accel_x", ...]`` → ``{"head_acc": "accel_x", ...}`` (checked).
+
+    Two names read from one CSV column (``head_acc=drive_acc``: the relative
+    acceleration would be 0) are refused, naming both.
+
+    Examples
+    --------
+    >>> parse_columns(["head_acc=accel_x"])
+    {'head_acc': 'accel_x'}
+    >>> try:
+    ...     parse_columns(["head_acc=drive_acc"])
+    ... except LogError as exc:
+    ...     print(exc)
+    --columns reads drive_acc and head_acc from one CSV column 'drive_acc'; allowed: one each
+    """
     names = (*LOG_COLUMNS, *OPTIONAL_COLUMNS)
     out: dict[str, str] = {}
     for item in items or []:
@@ -194,6 +222,15 @@ def parse_columns(items: Sequence[str] | None) -> dict[str, str]:
                 f"allowed: NAME=CSVNAME with NAME in {', '.join(names)}"
             )
         out[name] = header
+    reader: dict[str, str] = {}
+    for name in names:
+        header = out.get(name, name)
+        if header in reader:
+            raise LogError(
+                f"--columns reads {reader[header]} and {name} from one CSV column {header!r}; "
+                "allowed: one each"
+            )
+        reader[header] = name
     return out
 
 
@@ -242,7 +279,7 @@ def read_columns(
         path, required, optional=optional, rename=columns, where=f"log {name!r}",
         min_rows=min_rows, limits={**VALUE_LIMITS, "*": DEFAULT_LIMIT}, units=UNITS,
         hint="; map one with --columns {name}=NAME", check_size=size_check(name),
-        error=LogError,
+        messages=LOG_MESSAGES, error=LogError,
     )  # fmt: skip
     out = dict(table.columns)
     step = np.diff(out["t"])

@@ -14,13 +14,15 @@ other command. :func:`write_report` writes, into a folder:
   mode and the raw PSD peak marked;
 * ``residuals.png``: the distribution of the residual against the noise;
 * ``identify.json``: the summary with provenance (version, every parameter).
+
+File names and notes are escaped (:func:`scanvib.gateway.text.printable`): a
+control character in a log's name never reaches the report raw.
 """
 
 from __future__ import annotations
 
 import json
 import math
-import tomllib
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
@@ -31,6 +33,8 @@ from scipy import signal
 
 from scanvib.config.sources import apply, preset
 from scanvib.errors import ScanvibError
+from scanvib.gateway.reading import parse_toml
+from scanvib.gateway.text import printable
 from scanvib.identify.base import IdentifyError
 from scanvib.identify.pipeline import Identification
 from scanvib.io.files import prepare_dir, provenance, write_json, write_text
@@ -77,10 +81,10 @@ def params_toml(result: Identification) -> str:
     body = effective_dict(result.config)
     text = "\n".join(lines) + tomli_w.dumps(body)
     try:
-        data = tomllib.loads(text)
+        data = parse_toml(text, what="the identified configuration")
         back = apply(preset("paper"), data)
         check_settings(back, [f"{s}.{k}" for s, entries in data.items() for k in entries])
-    except (tomllib.TOMLDecodeError, ScanvibError) as exc:
+    except ScanvibError as exc:
         raise IdentifyError(f"the identified configuration does not load back: {exc}") from None
     if effective_dict(back) != body:
         raise IdentifyError("the identified configuration does not load back unchanged")
@@ -121,7 +125,7 @@ def write_report(result: Identification, out: str | Path) -> list[Path]:
                    Series(t[z], free[z], "free run from rest", "--")], "zoom  [m/s²]"),
             Panel([Series(t, np.where(mask, meas - model, np.nan), "measured − fitted", "-")],
                   "residual  [m/s²]"),
-        ], xlabel="t  [s]", title=f"Relative acceleration: {Path(log.source).name}"),
+        ], xlabel="t  [s]", title=f"Relative acceleration: {printable(Path(log.source).name)}"),
     ]  # fmt: skip
     nper = min(log.n, int(2 ** math.floor(math.log2(8.0 * log.rate))))
     f, p_meas = signal.welch(meas - meas.mean(), fs=log.rate, nperseg=nper)
@@ -156,7 +160,7 @@ def write_report(result: Identification, out: str | Path) -> list[Path]:
 def _markdown(result: Identification, summary: dict[str, Any]) -> str:
     fit, drive = result.fit, result.drive
     lines = ["# Plant identification", "", "Logs:", ""]
-    lines += [f"- `{g['file']}`: {g['samples']} samples at {g['rate_hz']:.6g} Hz"
+    lines += [f"- `{printable(g['file'])}`: {g['samples']} samples at {g['rate_hz']:.6g} Hz"
               + (f" (resampled; steps varied by {100 * g['jitter']:.3g} %)" if g["jitter"] else "")
               for g in summary["logs"]]  # fmt: skip
     lines += ["", "## Parameters (95 % intervals)", "",
@@ -193,7 +197,7 @@ def _markdown(result: Identification, summary: dict[str, Any]) -> str:
         "parameters, because where the head stops in the band decides the next cycles; "
         "the zoom in `overlay.png` shows the waveform)",
         "", "## Notes", "",
-        *([f"- {n}" for n in result.notes] or ["- none"]),
+        *([f"- {printable(n)}" for n in result.notes] or ["- none"]),
         "", "Figures: `overlay.png`, `psd.png`, `residuals.png`; data: `identify.json`.", "",
     ]  # fmt: skip
     return "\n".join(lines)

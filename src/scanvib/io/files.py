@@ -1,17 +1,33 @@
-"""Output at the edges: one output-path policy, atomic file writes and run sidecars.
+"""The one way out: the output-path policy, atomic file writes and run sidecars.
 
-Every file is written to a temporary file in the destination folder and then
-renamed over the destination, so a reader never sees a half-written file and
-an interrupted job leaves only the files it had finished.
+Every file is written to a temporary file in the destination folder, flushed,
+``fsync``-ed and then renamed over the destination, so a reader never sees a
+half-written file and an interrupted job leaves only the files it had
+finished. The temporary name carries the writer's process id
+(``.NAME.<pid>.<random>.tmp``): the next write of ``NAME`` into that folder
+removes such files whose process is gone (a run killed by SIGKILL).
 
 One policy for every command (:class:`Outputs`): all outputs of a command,
-sidecars included, are resolved before any work starts; two outputs that are
-the same file, an output that is one of the command's inputs, or an empty
-path are refused. The inputs are also *protected* for the rest of the process
-(:func:`protect`): :func:`atomic_open` refuses to replace a protected file,
-so no input is overwritten even by an output nobody declared. Folders that a
-failed command created are removed again if they stayed empty
-(:func:`remove_created_dirs`); existing files are never removed.
+sidecars and folders included, are resolved and checked writable before any
+work starts; two outputs that are the same file, an output that is one of the
+command's inputs, an output that is a symbolic link, a FIFO or a device, or
+an empty path are refused. Inputs are *protected* for the rest of the command
+(:func:`protect`): :func:`atomic_open` refuses to replace a protected file.
+Every file read through :mod:`scanvib.gateway.reading` (configurations,
+scenarios of a folder, plates, logs, manifests) is recorded as an input of
+the current command by a hook this module registers there, so no input can be
+forgotten; a command's own outputs read back (a sweep's manifest and chunks)
+are not inputs.
+
+A write the system refuses midway (a full disk, a quota, an I/O error) is a
+:class:`~scanvib.errors.WriteError` (exit 74) naming the file and the reason.
+After any failure, :func:`discard_created` (the CLI calls it as
+:func:`remove_created_dirs`) removes every file and folder the command
+created; files it replaced stay complete (the old or the new one, never a
+mix of the two). An interrupted command (Ctrl-C) keeps the files it finished.
+The files of one set (a study's folder) are staged with :func:`batch` and
+renamed together at its end, so a failure midway leaves an older complete set
+as it was.
 """
 
 from __future__ import annotations
@@ -22,6 +38,7 @@ import io
 import json
 import math
 import os
+import stat
 import tempfile
 from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
@@ -30,8 +47,30 @@ from typing import IO, Any
 import numpy as np
 
 from scanvib.config.params import Config
-from scanvib.errors import OutputError
+from scanvib.errors import OutputError, WriteError
+from scanvib.gateway import reading
+from scanvib.io import scope, stale
 from scanvib.version import __version__
+
+__all__ = [
+    "Outputs",
+    "atomic_open",
+    "batch",
+    "check_file_target",
+    "csv_text",
+    "discard_created",
+    "json_safe",
+    "prepare_dir",
+    "protect",
+    "provenance",
+    "remove_created_dirs",
+    "reset",
+    "sidecar_path",
+    "write_bytes_with",
+    "write_csv",
+    "write_json",
+    "write_text",
+]
 
 
 def _read_umask() -> int:
@@ -58,47 +97,38 @@ def json_safe(obj: Any) -> Any:
     return obj
 
 
-#: Real paths of the current command's inputs; :func:`atomic_open` never replaces them.
-_PROTECTED: set[str] = set()
-#: Folders created by :func:`prepare_dir` in the current command, oldest first.
-_CREATED: list[Path] = []
+#: Open :func:`batch` scopes: the (temporary, destination) pairs each will rename.
+_BATCHES: list[list[tuple[str, Path]]] = []
+#: Folders :func:`prepare_dir` found writable in the current command.
+_PROBED: set[str] = set()
+#: errno values of a write the system refused midway (not a bad path): a WriteError, exit 74.
+_IO_ERRNOS = frozenset(
+    getattr(errno, name) for name in ("ENOSPC", "EDQUOT", "EIO", "EFBIG", "EROFS")
+    if hasattr(errno, name)
+)  # fmt: skip
 
-
-def _key(path: str | Path) -> str:
-    """The identity of a path: its real path (links resolved), or the inode if it exists."""
-    return os.path.realpath(os.fspath(path))
-
-
-def protect(path: str | Path) -> None:
-    """Mark ``path`` as an input of the current command: it will never be written."""
-    _PROTECTED.add(_key(path))
-    with contextlib.suppress(OSError):
-        st = os.stat(path)
-        _PROTECTED.add(f"inode:{st.st_dev}:{st.st_ino}")
+_key = scope.real_path
+protect = scope.protect
+discard_created = scope.discard_created
 
 
 def _is_protected(path: Path) -> bool:
-    if _key(path) in _PROTECTED:
-        return True
-    try:
-        st = os.stat(path)
-    except OSError:
-        return False
-    return f"inode:{st.st_dev}:{st.st_ino}" in _PROTECTED
+    return scope.protected_as(path) is not None
 
 
 def reset() -> None:
-    """Forget the protected inputs and created folders (at the start of a command)."""
-    _PROTECTED.clear()
-    _CREATED.clear()
+    """Forget the inputs, outputs and created files (at the start and end of a command)."""
+    scope.reset()
+    stale.forget()
+    _PROBED.clear()
 
 
 def remove_created_dirs() -> None:
-    """Remove the folders this command created that are still empty (deepest first)."""
-    for path in sorted(_CREATED, key=lambda p: len(p.parts), reverse=True):
-        with contextlib.suppress(OSError):
-            path.rmdir()  # only succeeds on an empty folder
-    _CREATED.clear()
+    """The CLI's name of :func:`discard_created`: remove the created files and folders.
+
+    The files stay while a Ctrl-C is handled (an interrupted job keeps what it finished).
+    """
+    scope.discard_created()
 
 
 def _reason(exc: OSError) -> str:
@@ -107,19 +137,41 @@ def _reason(exc: OSError) -> str:
     return exc.strerror or type(exc).__name__
 
 
+def _write_error(path: str | Path, exc: OSError) -> WriteError:
+    return WriteError(f"cannot write {str(path)!r}: {_reason(exc)}")
+
+
 def prepare_dir(path: str | Path) -> Path:
-    """Create ``path`` (and parents) as a writable folder, or raise OutputError."""
+    """Create ``path`` (and parents) as a writable folder, or raise OutputError.
+
+    The first time in a command, one byte is written into the folder (and
+    removed): a full disk is then a :class:`~scanvib.errors.WriteError` before
+    any work, not after it.
+    """
     if not os.fspath(path):
         raise OutputError("output folder '' is empty; allowed: a folder name")
     path = Path(path)
+    missing: list[Path] = []
     try:
         missing = [p for p in (path, *path.parents) if not p.exists()]
         path.mkdir(parents=True, exist_ok=True)
-        _CREATED.extend(reversed(missing))
-        with tempfile.TemporaryFile(dir=path):
-            pass
+        if _key(path) not in _PROBED:
+            with tempfile.TemporaryFile(dir=path) as probe:
+                probe.write(b"\0")
+                probe.flush()
+            if len(_PROBED) > 1000:
+                _PROBED.clear()
+            _PROBED.add(_key(path))
     except OSError as exc:
+        if exc.errno in _IO_ERRNOS - {errno.EROFS}:
+            raise WriteError(
+                f"cannot write into the output folder {str(path)!r}: {_reason(exc)}"
+            ) from None
         raise OutputError(f"output folder {str(path)!r} is not writable: {_reason(exc)}") from None
+    finally:
+        for p in reversed(missing):
+            if p.is_dir():
+                scope.created_dir(p)
     return path
 
 
@@ -130,12 +182,33 @@ def _name_fits(path: Path) -> None:
         limit = os.pathconf(folder if folder.exists() else ".", "PC_NAME_MAX")
     except (OSError, ValueError):
         limit = 255
-    extra = len(".") + len(".") + 8 + len(".tmp")  # the name mkstemp gives the temporary file
-    if len(path.name.encode()) + extra > limit:
+    if len(path.name.encode()) + stale.TEMP_EXTRA > limit:
         raise OutputError(
             f"output file {str(path)!r} cannot be written: the file name is too long; "
-            f"allowed: at most {limit - extra} bytes"
+            f"allowed: at most {limit - stale.TEMP_EXTRA} bytes"
         )
+
+
+def _refuse_special(path: Path, label: str = "output file") -> None:
+    """Refuse an existing ``path`` that is a link, a folder, a FIFO, a socket or a device."""
+    try:
+        st = os.lstat(path)
+    except (FileNotFoundError, NotADirectoryError):
+        return  # a new name (its folder, if it cannot be made, is reported by prepare_dir)
+    except (OSError, ValueError) as exc:
+        reason = _reason(exc) if isinstance(exc, OSError) else "the name holds a NUL byte"
+        raise OutputError(f"{label} {str(path)!r} cannot be written: {reason}") from None
+    if stat.S_ISLNK(st.st_mode):
+        if os.path.isdir(path):
+            raise OutputError(f"{label} {str(path)!r} is a folder")
+        raise OutputError(
+            f"{label} {str(path)!r} is a symbolic link; allowed: a regular file or a new name"
+        )
+    kind = reading.file_kind(st.st_mode)
+    if kind == "a folder":
+        raise OutputError(f"{label} {str(path)!r} is a folder")
+    if kind is not None:
+        raise OutputError(f"{label} {str(path)!r} is {kind}; allowed: a regular file or a new name")
 
 
 def check_file_target(path: str | Path) -> Path:
@@ -143,11 +216,7 @@ def check_file_target(path: str | Path) -> Path:
     if not os.fspath(path):
         raise OutputError("output file '' is empty; allowed: a file name")
     path = Path(path)
-    try:
-        if path.is_dir():
-            raise OutputError(f"output file {str(path)!r} is a folder")
-    except OSError as exc:
-        raise OutputError(f"output file {str(path)!r} cannot be written: {_reason(exc)}") from None
+    _refuse_special(path)
     _name_fits(path)
     if _is_protected(path):
         raise OutputError(f"output file {str(path)!r} is one of the inputs; allowed: another file")
@@ -157,6 +226,11 @@ def check_file_target(path: str | Path) -> Path:
 
 class Outputs:
     """The outputs of one command, checked together before any work starts.
+
+    Creating it starts the command's output scope: the files the command has
+    read so far (through :mod:`scanvib.gateway.reading`) become protected
+    inputs, and so does every file it reads from now on that is not one of
+    its claimed outputs.
 
     Parameters
     ----------
@@ -180,15 +254,18 @@ class Outputs:
         self._inputs: dict[str, str] = {}
         self._folders: dict[str, str] = {}  # real path of a claimed output folder → label
         self._companions: set[str] = set()  # outputs a folder's command places in it itself
+        scope.begin_outputs()
         for label, path in inputs:
             if path is not None:
                 self._inputs.setdefault(_key(path), label)
-                protect(path)
+                protect(path, label)
 
     def _claim(self, label: str, path: Path) -> None:
         key = _key(path)
-        if key in self._inputs or _is_protected(path):
-            what = self._inputs.get(key)
+        what = self._inputs.get(key)
+        if what is None:
+            what = scope.protected_as(path)
+        if what is not None:
             raise OutputError(
                 f"{label} {str(path)!r} is the same file as "
                 + (f"the input {what}" if what else "one of the inputs")
@@ -206,6 +283,7 @@ class Outputs:
                 "writes; allowed: a path outside that folder"
             )
         self._seen[key] = label
+        scope.claim(key)
 
     def file(self, label: str, path: str | Path, *, sidecar: bool = False) -> Path:
         """Claim an output file (and its ``.json`` sidecar); check it can be created."""
@@ -213,6 +291,7 @@ class Outputs:
             raise OutputError(f"{label} '' is empty; allowed: a file name")
         path = Path(path)
         self._claim(label, path)
+        _refuse_special(path, label)
         check_file_target(path)
         if sidecar:
             side = sidecar_path(path)
@@ -222,55 +301,150 @@ class Outputs:
                     f"allowed: another suffix, e.g. {str(path.with_suffix('.csv'))!r}"
                 )
             self._claim(f"the sidecar of {label}", side)
+            _refuse_special(side, f"the sidecar of {label}")
         return path
 
-    def folder(self, label: str, path: str | Path, companions: Iterable[str | Path] = ()) -> Path:
+    def folder(
+        self,
+        label: str,
+        path: str | Path,
+        companions: Iterable[str | Path] = (),
+        *,
+        create: bool = True,
+    ) -> Path:
         """Claim an output folder: every file directly in it is the command's to write.
 
         An input that lies directly in the folder, or another output there, is
         refused (sub-folders are not claimed), except the ``companions``: files
         the command itself places there beside the folder's own (``analyze``'s
-        ``DIR/analysis.json``), claimed afterwards with :meth:`file`.
+        ``DIR/analysis.json``), claimed afterwards with :meth:`file`. The
+        folder is created now (``create``; removed again if the command fails
+        and it stayed empty), so that it is known to be writable before any
+        work; otherwise its parent is checked, and the folder, if the command
+        creates it, is removed after a failure when empty.
         """
         if not os.fspath(path):
             raise OutputError(f"{label} '' is empty; allowed: a folder name")
         path = Path(path)
         try:
-            is_file = path.exists() and not path.is_dir()
+            mode = os.stat(path).st_mode if path.exists() else None
         except OSError as exc:
             raise OutputError(f"{label} {str(path)!r} cannot be written: {_reason(exc)}") from None
-        if is_file:
-            raise OutputError(f"{label} {str(path)!r} is a file; allowed: a folder")
+        if mode is not None and not stat.S_ISDIR(mode):
+            kind = "a file" if stat.S_ISREG(mode) else reading.file_kind(mode)
+            raise OutputError(f"{label} {str(path)!r} is {kind}; allowed: a folder")
         key = _key(path)
-        for where, what in ((self._inputs, "the input"), (self._seen, "")):
+        inputs = {**scope.protected_paths(), **self._inputs}
+        for where, what in ((inputs, "the input"), (self._seen, "")):
             for other, other_label in where.items():
                 if os.path.dirname(other) == key:
+                    name = f"{what} {other_label}".strip() if other_label else "an input"
                     raise OutputError(
-                        f"{what + ' ' if what else ''}{other_label} {other!r} lies in the output "
-                        f"folder {label} {str(path)!r}, whose files scanvib writes; allowed: "
-                        "a path outside that folder"
+                        f"{name} {other!r} lies in the output folder {label} {str(path)!r}, "
+                        "whose files scanvib writes; allowed: a path outside that folder"
                     )
         if key in self._folders or key in self._seen:
             raise OutputError(f"{label} {str(path)!r} is also another output; allowed: another")
         self._folders[key] = label
         self._companions.update(_key(c) for c in companions)
+        scope.claim_dir(key)
+        if create:
+            prepare_dir(path)
+        else:
+            if not path.exists():
+                scope.created_dir(path)  # the command makes it: removed if left empty
+            prepare_dir(path.parent if str(path.parent) else Path("."))
         return path
+
+
+def _fsync_dir(folder: Path) -> None:
+    """Make the renames in ``folder`` durable (where the system allows it)."""
+    with contextlib.suppress(OSError):
+        fd = os.open(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def _install(tmp: str, path: Path) -> None:
+    """Rename the finished ``tmp`` over ``path``; remember ``path`` if it is new."""
+    _refuse_special(path)  # swapped for a link or a device while the file was written
+    existed = os.path.lexists(path)
+    try:
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise _write_error(path, exc) from None
+    if not existed:
+        scope.created_file(path)
+
+
+@contextlib.contextmanager
+def batch() -> Iterator[None]:
+    """Stage every :func:`atomic_open` inside, and rename them all when the block ends.
+
+    If the block fails, no destination is touched: the temporary files are
+    removed, so a folder that held an older complete set keeps it whole.
+    Files written inside cannot be read back before the block ends.
+    """
+    staged: list[tuple[str, Path]] = []
+    _BATCHES.append(staged)
+    try:
+        yield
+    except BaseException:
+        for tmp, _ in staged:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+        raise
+    finally:
+        _BATCHES.remove(staged)
+    done = 0
+    try:
+        for tmp, path in staged:
+            _install(tmp, path)
+            done += 1
+    except BaseException:
+        for tmp, _ in staged[done:]:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+        raise
+    for folder in {path.parent for _, path in staged}:
+        _fsync_dir(folder)
 
 
 @contextlib.contextmanager
 def atomic_open(path: str | Path, mode: str = "w") -> Iterator[IO[Any]]:
-    """Open a temporary file beside ``path``; rename it over ``path`` on success."""
+    """Open a temporary file beside ``path``; rename it over ``path`` on success.
+
+    The file is flushed and ``fsync``-ed before the rename. An OSError of the
+    write itself (a full disk) becomes a :class:`~scanvib.errors.WriteError`
+    naming ``path``; the temporary file is removed on any failure.
+    """
     path = Path(path)
     check_file_target(path)
+    stale.remove_stale(path)
     try:
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=stale.temp_prefix(path), suffix=".tmp")
     except OSError as exc:
+        if exc.errno in _IO_ERRNOS:
+            raise _write_error(path, exc) from None
         raise OutputError(f"output file {str(path)!r} cannot be written: {_reason(exc)}") from None
     try:
-        with os.fdopen(fd, mode, encoding=None if "b" in mode else "utf-8") as handle:
-            yield handle
+        try:
+            with os.fdopen(fd, mode, encoding=None if "b" in mode else "utf-8") as handle:
+                yield handle
+                handle.flush()
+                os.fsync(handle.fileno())
+        except OSError as exc:
+            if exc.filename is not None and exc.filename != tmp:
+                raise  # about another file (one the writer read), not this write
+            raise _write_error(path, exc) from None
         os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes 0600; give the usual mode
-        os.replace(tmp, path)
+        if _BATCHES:
+            _BATCHES[-1].append((tmp, path))
+        else:
+            _install(tmp, path)
+            _fsync_dir(path.parent if str(path.parent) else Path("."))
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)

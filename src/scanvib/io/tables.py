@@ -2,19 +2,24 @@
 
 :func:`read_table` reads the CSV files scanvib takes as input (rig logs, test
 plans, plate profiles). It checks the file before reading it (a regular
-file, its size through the caller's check), drops a UTF-8 byte-order mark
+file, refused by its type before it is opened, and its size through the
+caller's check), reads it through the one way in
+(:func:`scanvib.gateway.reading.read_bytes`), drops a UTF-8 byte-order mark
 (as spreadsheet programs write it), refuses binary and non-UTF-8 files,
 skips blank lines and ``#`` comment lines, finds the wanted columns by their
 header names and converts them to floats, refusing a non-number, a NaN or an
-infinity and a value beyond the column's limit. :func:`read_text` is the
-first half alone (the checked text of a file).
+infinity and a value beyond the column's limit. A wanted name that the header
+holds twice, or two wanted columns that read one header column, are refused:
+the log would be ambiguous. A number is a plain decimal number
+(:func:`parse_number`), not whatever :class:`float` takes (``1_000``, ``٣``).
+:func:`read_text` is the first half alone (the checked text of a file).
 
 Every refusal is one line that names the file and, for a cell, the row (or
-line) and the column. Its wording comes from :data:`MESSAGES`, which a caller
-may override entry by entry (``messages=``) so that each kind of file keeps
-its own words; the fields each entry can use are listed there. The error
-class is the caller's too (``error=``, default
-:class:`~scanvib.errors.ConfigError`).
+line) and the column, and never quotes the file's content. Its wording comes
+from :data:`MESSAGES`, which a caller may override entry by entry
+(``messages=``) so that each kind of file keeps its own words; the fields each
+entry can use are listed there. The error class is the caller's too
+(``error=``, default :class:`~scanvib.errors.ConfigError`).
 
 This module reads only: the "core is pure" contract lets the rooms below the
 analysis (``rig``, ...) import it, so it imports neither :mod:`scanvib.io.files`
@@ -38,7 +43,7 @@ from __future__ import annotations
 import csv
 import math
 import os
-import stat
+import re
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -46,32 +51,48 @@ from pathlib import Path
 import numpy as np
 
 from scanvib.errors import ConfigError, ScanvibError
+from scanvib.gateway.reading import file_kind, read_bytes
 
-__all__ = ["MESSAGES", "Rows", "Table", "read_rows", "read_table", "read_text"]
+__all__ = [
+    "MESSAGES",
+    "Rows",
+    "Table",
+    "parse_number",
+    "read_rows",
+    "read_table",
+    "read_text",
+]
 
 #: The wording of each refusal, as :meth:`str.format` templates. Every entry has
-#: ``where`` (the file as the caller names it). Entries and their other fields:
+#: ``where`` (the file as the caller names it). No entry can quote the file's
+#: content (a header line, a cell as written): a file given by mistake (a scenario's
+#: ``surface.file = "/etc/shadow"``) must not leak into a message. Entries and
+#: their other fields:
 #:
 #: ``missing`` / ``unreadable``: the file does not exist / cannot be opened or read;
 #: ``reason`` (the system's text, e.g. "No such file or directory") and ``error``
-#: (the whole first line of the exception). ``not_file``: not a regular file.
-#: ``changed``: it grew while it was read (only its size at the check is read).
+#: (the same). ``not_file``: not a regular file; ``kind`` ("a folder", "a FIFO (named
+#: pipe)", ...). A file swapped or grown between the check and the read is refused in
+#: the words of :func:`scanvib.gateway.reading.read_bytes`.
 #: ``binary``: it holds NUL bytes. ``not_utf8``: ``byte``, ``offset`` and ``error``.
 #: ``bad_csv``: ``reason``. ``empty``: no line but blank or comment lines.
 #: ``no_column``: ``wanted`` (the first missing header name), ``missing`` (all of
-#: them, joined by " or "), ``header`` (the header names joined by commas),
-#: ``line`` (the header line, stripped, at most 60 characters) and ``hint``.
+#: them, joined by " or "), ``width`` (the header's number of columns) and ``hint``.
+#: ``duplicate``: ``column`` (a wanted header name), ``first`` and ``second`` (its
+#: positions in the header, from 1). ``same_column``: ``name`` and ``other`` (two of
+#: the caller's columns that ``rename`` maps to one header name) and ``column``.
 #: Cells (``row``: data row from 1, ``line``: line of the file from 1, ``column``:
-#: header name, ``name``: the caller's name of the column): ``fields`` (``count``
-#: fields against ``width``), ``blank`` (an empty or absent cell of a ragged
-#: table), ``not_number``, ``not_finite`` and ``out_of_range`` (``cell``: as
-#: written, ``text``: stripped, ``short``: at most 40 characters of it,
-#: ``limit``, ``unit``). ``few_rows``: ``rows`` against ``min_rows``.
+#: header name, ``name``: the caller's name of the column, ``position``: the column's
+#: position from 1): ``fields`` (``count`` fields against ``width``), ``blank`` (an
+#: empty or absent cell), ``not_number`` (anything but a plain decimal number: see
+#: :func:`parse_number`), ``not_finite`` (NaN, infinity, or a number beyond the
+#: float range) and ``out_of_range`` (``value``: the number read, ``text``: as written,
+#: a plain decimal number and nothing else, ``limit``, ``unit``).
+#: ``few_rows``: ``rows`` against ``min_rows``.
 MESSAGES: Mapping[str, str] = {
     "missing": "{where} cannot be read: {reason}",
     "unreadable": "{where} cannot be read: {reason}",
-    "not_file": "{where} is not a regular file; allowed: a CSV file",
-    "changed": "{where} changed while it was read",
+    "not_file": "{where} is not a regular file ({kind}); allowed: a CSV file",
     "binary": "{where} is a binary file (it holds NUL bytes); allowed: a text CSV",
     "not_utf8": (
         "{where} is not UTF-8 text (byte 0x{byte:02x} at offset {offset}); "
@@ -79,12 +100,25 @@ MESSAGES: Mapping[str, str] = {
     ),
     "bad_csv": "{where} is not a valid CSV file ({reason})",
     "empty": "{where} is empty",
-    "no_column": "{where} has no column {wanted!r} (header: {header}){hint}",
+    "no_column": (
+        "{where} has no column {wanted!r} (none of the {width} names of its header row){hint}"
+    ),
+    "duplicate": (
+        "{where} has the column {column!r} twice in its header (columns {first} and {second}); "
+        "allowed: each name once"
+    ),
+    "same_column": (
+        "{where}: {name!r} and {other!r} both read the column {column!r}; "
+        "allowed: a column of their own for each"
+    ),
     "fields": "{where}: row {row} has {count} fields, the header has {width}",
     "blank": "{where}: row {row}, column {column!r} is empty",
-    "not_number": "{where}: row {row}, column {column!r} = {cell!r} is not a number",
+    "not_number": (
+        "{where}: row {row}, column {column!r} is not a number; "
+        "allowed: a decimal number such as -1.5e-3"
+    ),
     "not_finite": (
-        "{where}: row {row} has a non-finite value in column {column!r} ({text}); "
+        "{where}: row {row} has a non-finite value in column {column!r} (NaN or infinity); "
         "remove or repair the row"
     ),
     "out_of_range": (
@@ -93,6 +127,35 @@ MESSAGES: Mapping[str, str] = {
     ),
     "few_rows": "{where} has {rows} rows; at least {min_rows} are needed",
 }
+
+# A plain decimal number: ASCII digits, an optional sign, point and exponent. float() also
+# takes "1_000", Unicode digits, "nan", "inf" and surrounding Unicode white space.
+_NUMBER = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
+_NON_FINITE = re.compile(r"[+-]?(?:nan|inf|infinity)", re.IGNORECASE)
+#: Characters stripped around a cell (blanks and tabs only).
+_BLANKS = " \t"
+
+
+def parse_number(text: str) -> float | None:
+    """A CSV cell as a float, or None if it is not a plain decimal number.
+
+    Blanks and tabs around the number are ignored. ``nan``, ``inf`` and a
+    number beyond the float range give a non-finite float (refused by
+    :func:`read_table` as ``not_finite``); everything else that
+    :class:`float` would also take is not a number here: ``1_000``, Unicode
+    digits (``"٣"``), ``0x10``, other white space.
+
+    Examples
+    --------
+    >>> parse_number(" -1.5e-3 "), parse_number("1_000"), parse_number("\u0663")
+    (-0.0015, None, None)
+    >>> parse_number("NaN"), parse_number("1e999")
+    (nan, inf)
+    """
+    text = text.strip(_BLANKS)
+    if _NUMBER.fullmatch(text) or _NON_FINITE.fullmatch(text):
+        return float(text)
+    return None
 
 
 @dataclass(frozen=True)
@@ -132,8 +195,8 @@ class _Refusal:
         self.where, self.error = where, error
         self.messages = {**MESSAGES, **(messages or {})}
 
-    def __call__(self, kind: str, **fields: object) -> ScanvibError:
-        return self.error(self.messages[kind].format(where=self.where, **fields).rstrip())
+    def __call__(self, entry: str, /, **fields: object) -> ScanvibError:
+        return self.error(self.messages[entry].format(where=self.where, **fields).rstrip())
 
 
 def _first_line(exc: BaseException) -> str:
@@ -150,6 +213,11 @@ def read_text(
     error: type[ScanvibError] = ConfigError,
 ) -> str:
     """The text of a file, checked before and while it is read; a leading BOM is dropped.
+
+    The file is refused by its type before it is opened (a FIFO, a device, a
+    folder), then ``check_size`` sees its size, then the one way in
+    (:func:`scanvib.gateway.reading.read_bytes`) reads at most that many bytes
+    from a non-blocking descriptor it checks again.
 
     Parameters
     ----------
@@ -186,26 +254,21 @@ def read_text(
     """
     path = Path(path)
     refuse = _Refusal(where or f"file {str(path)!r}", messages, error)
-
-    def unreadable(exc: OSError) -> ScanvibError:
-        kind = "missing" if isinstance(exc, FileNotFoundError) else "unreadable"
-        return refuse(kind, reason=exc.strerror or _first_line(exc), error=_first_line(exc))
-
     try:
-        info = path.stat()
-    except OSError as exc:
-        raise unreadable(exc) from None
-    if not stat.S_ISREG(info.st_mode):
-        raise refuse("not_file")
+        info = os.stat(path)
+    except (OSError, ValueError) as exc:  # ValueError: a NUL byte in the name
+        if not isinstance(exc, OSError):
+            raise refuse("unreadable", reason="the name holds a NUL byte", error="") from None
+        kind = "missing" if isinstance(exc, FileNotFoundError) else "unreadable"
+        reason = exc.strerror or _first_line(exc)
+        raise refuse(kind, reason=reason, error=reason) from None
+    kind = file_kind(info.st_mode)
+    if kind is not None:  # refused by its type, never opened (a FIFO would block)
+        raise refuse("not_file", kind=kind)
     if check_size is not None:
         check_size(int(info.st_size))
-    try:
-        with path.open("rb") as handle:
-            raw = handle.read(info.st_size + 1)
-    except OSError as exc:
-        raise unreadable(exc) from None
-    if len(raw) > info.st_size:
-        raise refuse("changed")
+    raw = read_bytes(path, what=refuse.where, max_bytes=int(info.st_size), error=error,
+                     allowed="a CSV file")  # fmt: skip
     if b"\x00" in raw:
         raise refuse("binary")
     try:
@@ -369,7 +432,7 @@ def read_table(
     ...         read_table(path, ("t", "u"), rename={"t": "time"}, where="log")
     ...     except ConfigError as exc:
     ...         print(exc)
-    log: row 2 has a non-finite value in column 'u' (inf); remove or repair the row
+    log: row 2 has a non-finite value in column 'u' (NaN or infinity); remove or repair the row
     """
     refuse = _Refusal(where or f"file {str(Path(path))!r}", messages, error)
     cells = read_rows(path, where=refuse.where, comment=comment, lower=lower,
@@ -377,39 +440,48 @@ def read_table(
     header, rows, lines = list(cells.header), cells.rows, cells.lines
     rename = rename or {}
     wanted = {col: rename.get(col, col) for col in (*required, *optional)}
+    if lower:
+        wanted = {col: name.lower() for col, name in wanted.items()}
     missing = [wanted[c] for c in required if wanted[c] not in header]
     if missing:
         first = next(c for c in required if wanted[c] not in header)
         raise refuse(
-            "no_column", wanted=missing[0], missing=" or ".join(missing), header=",".join(header),
-            line=cells.header_line[:60],
+            "no_column", wanted=missing[0], missing=" or ".join(missing), width=len(header),
             hint=hint.format(name=first) if first not in rename else "",
         )  # fmt: skip
+    readers: dict[str, str] = {}
+    for col, name in wanted.items():
+        if name not in header:
+            continue
+        positions = [k + 1 for k, h in enumerate(header) if h == name]
+        if len(positions) > 1:
+            raise refuse("duplicate", column=name, first=positions[0], second=positions[1])
+        if name in readers:
+            raise refuse("same_column", name=readers[name], other=col, column=name)
+        readers[name] = col
     index = {col: header.index(name) for col, name in wanted.items() if name in header}
     limits = limits or {}
     bounds = [limits.get(col, limits.get("*", math.inf)) for col in index]
     data = np.empty((len(rows), len(index)))
     width = len(header)
     for i, row in enumerate(rows):
-        at = {"row": i + 1, "line": int(lines[i])}
         if not ragged and len(row) != width:
-            raise refuse("fields", count=len(row), width=width, **at)
+            raise refuse("fields", count=len(row), width=width, row=i + 1, line=int(lines[i]))
         for j, (col, k) in enumerate(index.items()):
             cell = row[k] if k < len(row) else ""
-            value_text = cell.strip()
-            where_cell = {"column": header[k], "name": col, "cell": cell, "text": value_text,
-                          "short": value_text[:40], **at}  # fmt: skip
-            if ragged and not value_text:
-                raise refuse("blank", **where_cell)
-            try:
-                value = float(cell)
-            except ValueError:
-                raise refuse("not_number", **where_cell) from None
-            if not math.isfinite(value):
-                raise refuse("not_finite", **where_cell)
-            if abs(value) > bounds[j]:
+            value = parse_number(cell)
+            if value is None or not math.isfinite(value) or abs(value) > bounds[j]:
+                at = {"row": i + 1, "line": int(lines[i]), "column": header[k], "name": col,
+                      "position": k + 1}  # fmt: skip
+                if not cell.strip(_BLANKS):
+                    raise refuse("blank", **at)
+                if value is None:
+                    raise refuse("not_number", **at)
+                if not math.isfinite(value):
+                    raise refuse("not_finite", **at)
                 unit = (units or {}).get(col, "")
-                raise refuse("out_of_range", limit=bounds[j], unit=unit, **where_cell)
+                raise refuse("out_of_range", value=value, text=cell.strip(_BLANKS),
+                             limit=bounds[j], unit=unit, **at)  # fmt: skip
             data[i, j] = value
     if data.shape[0] < min_rows:
         raise refuse("few_rows", rows=data.shape[0], min_rows=min_rows)

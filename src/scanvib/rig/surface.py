@@ -289,16 +289,21 @@ def _bumps_profile(x: np.ndarray, params: SurfaceParams) -> np.ndarray:
 
 #: Largest profile file read, bytes (checked before reading).
 PROFILE_MAX_BYTES = 256_000_000
-#: The wording of the profile's refusals (:data:`scanvib.io.tables.MESSAGES`).
+#: The wording of the profile's refusals (:data:`scanvib.io.tables.MESSAGES`). None quotes
+#: the file: ``surface.file`` may name any file (``/etc/shadow``), and its content stays out.
 PROFILE_MESSAGES = {
     "missing": "{where} does not exist",
     "unreadable": "{where} cannot be read: {error}",
     "not_utf8": "{where} cannot be read: {error}",
     "empty": "{where} is empty; expected a header with columns x,h",
-    "no_column": "{where} has no column {missing} in its header {line!r}; expected columns x,h",
+    "no_column": (
+        "{where} has no column {missing} in its header row ({width} columns); expected columns x,h"
+    ),
+    "duplicate": "{where} has the column {column} twice in its header (columns {first} and "
+    "{second}); expected one x and one h",
     "blank": "{where}, line {line}: {column} is missing",
-    "not_number": "{where}, line {line}: {column} = {short!r} is not a number",
-    "not_finite": "{where}, line {line}: {column} = {short!r} is not finite",
+    "not_number": "{where}, line {line}: {column} is not a number; allowed: a decimal number",
+    "not_finite": "{where}, line {line}: {column} is not finite (NaN or infinity)",
     "few_rows": "{where} has {rows} data rows; at least {min_rows} are needed",
 }
 
@@ -342,7 +347,7 @@ def load_profile_csv(path: str | os.PathLike[str]) -> tuple[np.ndarray, np.ndarr
     >>> x.tolist(), h.tolist()
     ([0.0, 0.1, 0.2, 0.3], [0.0, 1e-06, 0.0, -1e-06])
     """
-    where = f"surface file '{os.fspath(path)}'"
+    where = f"surface file {os.fspath(path)!r}"
 
     def check_size(size: int) -> None:
         if size > PROFILE_MAX_BYTES:

@@ -40,6 +40,7 @@ __all__ = [
     "SECONDS_PER_RK4_STEP",
     "SECONDS_PER_SAMPLED_STEP",
     "check_cost",
+    "check_job",
     "check_run",
     "format_bytes",
     "format_seconds",
@@ -220,6 +221,63 @@ def _component_costs(config: Any, trajectory: bool = True) -> list[tuple[str, fl
     return parts
 
 
+def check_job(config: Any) -> None:
+    """Refuse a raster job (``scan.lines``) that could not be simulated in full.
+
+    A run covers ``simulation.duration`` of its job, the start of a raster job
+    of any length (the segments past the run are never built); a study of the
+    job (``compare``, a suite scenario) runs all of it. One rule for both: the
+    whole job, simulated at the run's step and sample rate with only its
+    metrics kept, must fit the time limit of :func:`check_cost`. So
+    ``scan.lines`` means the same everywhere, and a job no command could
+    finish is refused before any work, naming the largest number of lines
+    that could. A run of the start of such a job loses nothing: any
+    ``scan.lines`` past the end of the run gives the same run.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``scan.lines``, the job's length, the estimate, the limit and
+        the largest ``scan.lines`` allowed.
+
+    Examples
+    --------
+    >>> from scanvib.config.params import PRESETS
+    >>> raster = PRESETS["mems"].with_values("scan", pattern="raster", lines=5)
+    >>> check_job(raster)
+    >>> try:
+    ...     check_job(raster.with_values("scan", lines=10**9))
+    ... except ParameterError as exc:
+    ...     print(str(exc).split(";")[0].split(":")[0], "|", str(exc).split("; ")[-1][:22])
+    scan.lines = 1000000000 is too large | allowed: scan.lines <=
+    """
+    scan, sim = config.scan, config.simulation
+    if scan.pattern != "raster":
+        return
+    from scanvib.rig.scan import line_segments
+
+    line = sum(d for d, _ in line_segments(config))
+    parts = [p for p in _component_costs(config, trajectory=False) if p[3] != "fewer scan.lines"]
+    per_second = sum(p[2] for p in parts) / sim.duration  # compute s per simulated s
+    job = float(scan.lines) * line
+    seconds, wall = job * per_second, time_limit()
+    if seconds <= wall:
+        return
+    most = math.floor(wall / (per_second * line)) if per_second * line > 0 else 0
+    allowed = (
+        f"scan.lines <= {most} at this step and sample rate"
+        if most >= 1
+        else "a shorter raster line (scan.line_length, scan.dwell) or a coarser step"
+    )
+    raise ParameterError(
+        f"scan.lines = {scan.lines} is too large: the raster job lasts {format_seconds(job)} "
+        f"of scan and simulating all of it would take about {format_seconds(seconds)} of "
+        f"compute, over the limit of {format_seconds(wall)} (SCANVIB_TIME_LIMIT; a run may "
+        f"cover the start of a job, but the job must be one scanvib could run); allowed: "
+        f"{allowed}"
+    )
+
+
 def run_cost(config: Any, *, trajectory: bool = True) -> tuple[float, float]:
     """Estimated peak memory (bytes) and compute time (s) of one simulation.
 
@@ -242,6 +300,8 @@ def check_run(
 ) -> None:
     """Refuse ``runs`` runs of ``config`` whose cost is over the limits (see :func:`check_cost`).
 
+    A raster job that could not be run in full is refused first (:func:`check_job`).
+
     The largest cost component of one run is named (its field and value); for
     several runs, ``what`` names what multiplies them (e.g. the grid; default
     ``"N runs"``). ``trajectory`` false: the runs keep only their metrics
@@ -259,6 +319,7 @@ def check_run(
     ...     print(str(e)[:60])
     simulation.duration = 1e+09 s at simulation.dt = 0.0001 s (1
     """
+    check_job(config)
     parts = _component_costs(config, trajectory)
     total_bytes = sum(p[1] for p in parts)
     total_seconds = sum(p[2] for p in parts)

@@ -35,7 +35,11 @@ success just because it had not yet reached ``simulation.divergence_bound``:
    |R(λ·dt)| ≥ 1 (the step would make a stable loop blow up): the loop and
    reference poles for the continuous kernel, the plant's for the RK4
    sub-steps of a sampled run.
-4. **Sampled controllers**: the sample-rate rule of
+4. **A saturation no run can reach** (exit 2, ``actuator.u_max``): a sampled run holds
+   its input for a sample; a held |u| above :func:`saturation_limit` takes the drive
+   past the divergence bound within that sample, so a larger ``u_max`` could clip only
+   in a run that diverges: it cannot take effect and is refused (``inf`` is no limit).
+5. **Sampled controllers**: the sample-rate rule of
    :func:`scanvib.discrete.sample_rate.check_sample_rate` (exit 2, ``controller.sample_rate``)
    and, for any discrete design, the spectral radius of the sampled loop
    (:func:`scanvib.sim.hybrid.run_design`).
@@ -89,6 +93,8 @@ __all__ = [
     "loop_poles",
     "preflight",
     "rk4_gain",
+    "saturation_limit",
+    "saturation_refusal",
     "screen_run",
     "step_refusal",
     "substep_refusal",
@@ -235,8 +241,12 @@ def substep_refusal(
 
     Also refused: an accelerometer that samples faster than the sub-steps. The
     kernel reads a sensor at most once per sub-step, so its readings would
-    come at the sub-step rate with the noise of the faster rate.
+    come at the sub-step rate with the noise of the faster rate. And an
+    ``actuator.u_max`` no run can reach (:func:`saturation_refusal`).
     """
+    refused = saturation_refusal(config, period)
+    if refused is not None:
+        return refused
     dt = config.simulation.dt
     substep = period / substeps(period, dt)
     if config.sensors.enabled:
@@ -253,6 +263,61 @@ def substep_refusal(
     if plant_poles is None:
         plant_poles = loop_poles(config)[2]
     return step_refusal(dt, plant_poles, substep, "the plant")
+
+
+def saturation_limit(config: Config, period: float) -> float:
+    """The largest ``actuator.u_max`` a sampled run can reach without diverging, 3 digits.
+
+    The input is held over each sample period h; under it the drive obeys
+    Eq. (1), v̇ = b·u − c·v (b = b_t/m_t, c = c_t/m_t, no coupling to the
+    head), so a sample spent at |u| = U ends with
+    |v(h)| ≥ b·U·g(h) − |v(0)|, g(h) = (1 − e^{−c·h})/c (h for c = 0). The kernel
+    stops a run whose state leaves the divergence bound B at a sample's end,
+    so once b·U·g(h) > 2B, a sample with |u| = U ends the run as diverged. The
+    saturation acts only in a sample with |u| = u_max: above this limit it
+    could act only in a run that diverges, the same run as with no limit.
+
+    Examples
+    --------
+    >>> from scanvib.config.params import PRESETS
+    >>> saturation_limit(PRESETS["mems"], 1e-3)  # 2·1e6 / (0.55 · g(1 ms))
+    3640000000.0
+    """
+    b, c = config.plant.bt_mt, config.plant.ct_mt
+    gain = period if c * period < 1e-12 else -math.expm1(-c * period) / c
+    return float(f"{2.0 * config.simulation.divergence_bound / (b * gain):.3g}")
+
+
+def saturation_refusal(config: Config, period: float) -> RunRefusedError | None:
+    """The refusal of an ``actuator.u_max`` over :func:`saturation_limit` (it cannot take
+    effect: the run is that of ``u_max = inf``), else None.
+
+    Examples
+    --------
+    >>> from scanvib.config.params import PRESETS
+    >>> mems = PRESETS["mems"]
+    >>> saturation_refusal(mems, 1e-3) is None  # u_max = 0.3
+    True
+    >>> print(saturation_refusal(mems.with_values("actuator", u_max=1e30), 1e-3))
+    ... # doctest: +ELLIPSIS
+    actuator.u_max = 1e+30 cannot take effect: ...; allowed: actuator.u_max <= 3.64e+09, ...
+    """
+    u_max = config.actuator.u_max
+    if not math.isfinite(u_max):
+        return None
+    limit = saturation_limit(config, period)
+    if u_max <= limit:
+        return None
+    sim, plant = config.simulation, config.plant
+    return RunRefusedError(
+        f"actuator.u_max = {u_max:g} cannot take effect: an input held at |u| above "
+        f"{limit:g} for one sample ({period:g} s) takes the drive velocity past "
+        f"simulation.divergence_bound = {sim.divergence_bound:g} (Eq. 1, plant.bt_mt = "
+        f"{plant.bt_mt:g}, plant.ct_mt = {plant.ct_mt:g}), so the saturation could act only "
+        f"in a run that diverges; allowed: actuator.u_max <= {limit:g}, or inf (no "
+        "saturation)",
+        STEP,
+    )
 
 
 @njit(cache=True)

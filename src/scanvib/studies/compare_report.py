@@ -24,7 +24,8 @@ import numpy as np
 from scanvib.discrete.baselines import mode, pi_gains
 from scanvib.discrete.shapers import design as design_shaper
 from scanvib.discrete.shapers import sensitivity
-from scanvib.io.files import prepare_dir, provenance, write_json, write_text
+from scanvib.gateway.text import markdown_cell
+from scanvib.io.files import batch, prepare_dir, provenance, write_json, write_text
 from scanvib.sim.metrics import METRIC_NAMES
 from scanvib.studies.compare import EI_VTOL, EXTRA_NAMES, METHODS, MODE_ERRORS, Comparison, Outcome
 from scanvib.version import __version__
@@ -210,7 +211,8 @@ def table_markdown(cmp: Comparison) -> list[str]:
     for o in cmp.rows():
         cells = [_g(o.metrics[k], ".4g") for k in TABLE]
         name = o.cell.method if o.ok else f"{o.cell.method} (diverged)"
-        lines.append(f"| {o.cell.scenario.name} | {name} | " + " | ".join(cells) + " |")
+        lines.append(f"| {markdown_cell(o.cell.scenario.name)} | {markdown_cell(name)} | "
+                     + " | ".join(cells) + " |")  # fmt: skip
     return lines
 
 
@@ -270,7 +272,8 @@ def _setup(cmp: Comparison) -> list[str]:
         c = s.config
         dist = "raster job" if s.distance is None else f"{s.distance:.4g}"
         u_max = f"{c.actuator.u_max:g}" if math.isfinite(c.actuator.u_max) else "none"
-        lines.append(f"| {s.name} | {s.description} | {c.reference.speed:g} | {u_max} | "
+        lines.append(f"| {markdown_cell(s.name)} | {markdown_cell(s.description)} | "
+                     f"{c.reference.speed:g} | {u_max} | "
                      f"{c.simulation.duration:.4g} | {dist} |")  # fmt: skip
     return lines
 
@@ -311,23 +314,26 @@ def _design_info(o: Outcome) -> dict:
 
 def write_compare(cmp: Comparison, out: str | Path) -> list[Path]:
     """Write the overlays, ``comparison.csv``, ``params.json`` and ``report.md``."""
-    out = prepare_dir(out)
-    figures = _figures(cmp, out)
-    write_text(out / "comparison.csv", table_csv(cmp))
-    from scanvib.config.effect import effective_dict
+    with batch():  # one set: renamed together at the end, or not at all
+        out = prepare_dir(out)
+        figures = _figures(cmp, out)
+        write_text(out / "comparison.csv", table_csv(cmp))
+        from scanvib.config.effect import effective_dict
 
-    # Each cell as it was run: only the fields that took effect in it.
-    cells = {
-        f"{o.cell.scenario.name}/{o.cell.method}": {
-            "status": o.status, "metrics": o.metrics, "config": effective_dict(o.cell.config),
-            "design_config": effective_dict(o.cell.design_config), "design": _design_info(o),
+        # Each cell as it was run: only the fields that took effect in it.
+        cells = {
+            f"{o.cell.scenario.name}/{o.cell.method}": {
+                "status": o.status, "metrics": o.metrics, "config": effective_dict(o.cell.config),
+                "design_config": effective_dict(o.cell.design_config), "design": _design_info(o),
+            }
+            for o in cmp.rows()
+        }  # fmt: skip
+        scen = {
+            s.name: {"description": s.description, "distance": s.distance} for s in cmp.scenarios
         }
-        for o in cmp.rows()
-    }  # fmt: skip
-    scen = {s.name: {"description": s.description, "distance": s.distance} for s in cmp.scenarios}
-    rules = {"finish_slack": FINISH_SLACK, "growth": GROWTH}
-    info = provenance(cmp.base, scenarios=scen, methods=METHODS, cells=cells, rules=rules)
-    write_json(out / "params.json", info)
-    write_text(out / "report.md", report(cmp, figures))
-    return [out / f for f, _ in figures] + [out / n for n in ("comparison.csv", "params.json",
-                                                             "report.md")]  # fmt: skip
+        rules = {"finish_slack": FINISH_SLACK, "growth": GROWTH}
+        info = provenance(cmp.base, scenarios=scen, methods=METHODS, cells=cells, rules=rules)
+        write_json(out / "params.json", info)
+        write_text(out / "report.md", report(cmp, figures))
+        return [out / f for f, _ in figures] + [out / n for n in ("comparison.csv", "params.json",
+                                                                 "report.md")]  # fmt: skip

@@ -33,7 +33,8 @@ import numpy as np
 
 from scanvib.config.params import Config, SensorParams
 from scanvib.errors import ParameterError, diverged
-from scanvib.io.files import prepare_dir, provenance, write_json, write_text
+from scanvib.gateway.text import markdown_cell
+from scanvib.io.files import batch, prepare_dir, provenance, write_json, write_text
 from scanvib.io.progress import ProgressOption, Steps, steps
 from scanvib.sim.batch import BatchResult, simulate_many
 from scanvib.sim.metrics import METRIC_NAMES
@@ -422,7 +423,8 @@ def _report(exp: Experiment, figures: list[tuple[str, str]]) -> str:
     table = ["| run | description | " + " | ".join(names) + " |", "|---|---|" + "---|" * len(names)]
     for run in exp.runs:
         cells = [_fmt(m[run.name][k], ".4g") or "—" for k in names]
-        table.append(f"| {run.name} | {run.description} | " + " | ".join(cells) + " |")
+        table.append(f"| {markdown_cell(run.name)} | {markdown_cell(run.description)} | "
+                     + " | ".join(cells) + " |")  # fmt: skip
     return REPORT.format(
         version=__version__, b=b, p=b.plant, c=b.controller, f=b.surface, a=b.actuator, s=s, m=m,
         rms_um=1e6 * b.surface.rms, corr_mm=1e3 * b.surface.correlation_length, matched=matched,
@@ -436,20 +438,21 @@ def _report(exp: Experiment, figures: list[tuple[str, str]]) -> str:
 
 def write_experiment(exp: Experiment, out: str | Path) -> list[Path]:
     """Write figures, ``metrics.csv``, ``seeds.csv``, ``params.json`` and ``report.md``."""
-    out = prepare_dir(out)
-    figures = _figures(exp, out)
-    names = (*METRIC_NAMES, *EXTRA_NAMES)
-    rows = [[r.name, *(_fmt(exp.metrics[r.name][k]) for k in names)] for r in exp.runs]
-    write_text(out / "metrics.csv", _csv(("run", *names), rows))
-    seeds = [[_fmt(row[k]) for k in SEED_COLUMNS] for row in exp.seeds]
-    write_text(out / "seeds.csv", _csv(SEED_COLUMNS, seeds))
-    reductions = {label: exp.metrics[c]["reduction_db"] for label, c, _ in PAIRS}
-    from scanvib.config.effect import effective_dict
+    with batch():  # one set: renamed together at the end, or not at all
+        out = prepare_dir(out)
+        figures = _figures(exp, out)
+        names = (*METRIC_NAMES, *EXTRA_NAMES)
+        rows = [[r.name, *(_fmt(exp.metrics[r.name][k]) for k in names)] for r in exp.runs]
+        write_text(out / "metrics.csv", _csv(("run", *names), rows))
+        seeds = [[_fmt(row[k]) for k in SEED_COLUMNS] for row in exp.seeds]
+        write_text(out / "seeds.csv", _csv(SEED_COLUMNS, seeds))
+        reductions = {label: exp.metrics[c]["reduction_db"] for label, c, _ in PAIRS}
+        from scanvib.config.effect import effective_dict
 
-    # Each run as it was run: only the fields that took effect in it.
-    runs = {run.name: effective_dict(run.config) for run in exp.runs}
-    info = provenance(exp.base, runs=runs, metrics=exp.metrics, reduction_db=reductions)
-    write_json(out / "params.json", {**info, "seeds": exp.seeds})
-    write_text(out / "report.md", _report(exp, figures))
-    names = [f for f, _ in figures] + ["metrics.csv", "seeds.csv", "params.json", "report.md"]
-    return [out / n for n in names]
+        # Each run as it was run: only the fields that took effect in it.
+        runs = {run.name: effective_dict(run.config) for run in exp.runs}
+        info = provenance(exp.base, runs=runs, metrics=exp.metrics, reduction_db=reductions)
+        write_json(out / "params.json", {**info, "seeds": exp.seeds})
+        write_text(out / "report.md", _report(exp, figures))
+        names = [f for f, _ in figures] + ["metrics.csv", "seeds.csv", "params.json", "report.md"]
+        return [out / n for n in names]

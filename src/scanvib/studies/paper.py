@@ -14,7 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from scanvib.config.params import Config
-from scanvib.io.files import prepare_dir, provenance, write_json, write_text
+from scanvib.gateway.text import markdown_cell
+from scanvib.io.files import batch, prepare_dir, provenance, write_json, write_text
 from scanvib.io.progress import ProgressOption, steps
 from scanvib.sim.metrics import METRIC_NAMES, compute_metrics
 from scanvib.sim.simulate import SimulationResult, simulate
@@ -191,8 +192,8 @@ def check_claims(results: dict[str, SimulationResult], metrics: dict) -> list[Cl
 
 
 def _cell(text: str) -> str:
-    """Escape a Markdown table cell."""
-    return text.replace("|", "\\|")
+    """Escape a Markdown table cell (:func:`scanvib.gateway.text.markdown_cell`)."""
+    return markdown_cell(text)
 
 
 #: Plain-text captions of the figures, for the report.
@@ -374,7 +375,9 @@ def _report(study: Study, figures: list[tuple[str, str]], base: Config) -> str:
     for run in study.runs:
         m = study.metrics[run.name]
         cells = ["—" if m[k] is None else f"{m[k]:.4g}" for k in METRIC_NAMES]
-        lines.append(f"| {run.name} | {run.description} | " + " | ".join(cells) + " |")
+        lines.append(
+            f"| {_cell(run.name)} | {_cell(run.description)} | " + " | ".join(cells) + " |"
+        )
     lines += [
         "",
         "## How the paper's inconsistencies were handled (scanvib docs/model.md, section 9)",
@@ -411,22 +414,23 @@ def _report(study: Study, figures: list[tuple[str, str]], base: Config) -> str:
 
 def write_study(study: Study, base: Config, out: str | Path) -> list[Path]:
     """Write figures, ``metrics.csv``, ``params.json`` and ``report.md`` into ``out``."""
-    out = prepare_dir(out)
-    figures = _figures(study, out)
-    write_text(out / "metrics.csv", _metrics_csv(study))
-    from scanvib.config.effect import effective_dict
+    with batch():  # one set: renamed together at the end, or not at all
+        out = prepare_dir(out)
+        figures = _figures(study, out)
+        write_text(out / "metrics.csv", _metrics_csv(study))
+        from scanvib.config.effect import effective_dict
 
-    # Each run as it was run: only the fields that took effect in it.
-    runs = {run.name: effective_dict(run.config) for run in study.runs}
-    write_json(
-        out / "params.json",
-        provenance(
-            base, runs=runs, metrics=study.metrics, claims=[c.__dict__ for c in study.claims]
-        ),
-    )
-    write_text(out / "report.md", _report(study, figures, base))
-    return [out / f for f, _ in figures] + [
-        out / "metrics.csv",
-        out / "params.json",
-        out / "report.md",
-    ]
+        # Each run as it was run: only the fields that took effect in it.
+        runs = {run.name: effective_dict(run.config) for run in study.runs}
+        write_json(
+            out / "params.json",
+            provenance(
+                base, runs=runs, metrics=study.metrics, claims=[c.__dict__ for c in study.claims]
+            ),
+        )
+        write_text(out / "report.md", _report(study, figures, base))
+        return [out / f for f, _ in figures] + [
+            out / "metrics.csv",
+            out / "params.json",
+            out / "report.md",
+        ]

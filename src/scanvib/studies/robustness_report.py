@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from scanvib.io.files import csv_text, prepare_dir, provenance, write_json, write_text
+from scanvib.io.files import batch, csv_text, prepare_dir, provenance, write_json, write_text
 from scanvib.studies.robustness import COLUMNS, GROWTH_LIMIT, LEVEL_LIMIT, RATIOS, Robustness
 from scanvib.version import __version__
 
@@ -135,35 +135,36 @@ def _report(study: Robustness, info: dict[str, Any]) -> str:
 
 def write_robustness(study: Robustness, out: str | Path) -> list[Path]:
     """Write ``runs.csv``, ``histogram.png``, ``params.json`` and ``report.md`` into ``out``."""
-    from scanvib.io.figures import (  # matplotlib only where figures are made
-        Histogram,
-        histogram_plot,
-    )
+    with batch():  # one set: renamed together at the end, or not at all
+        from scanvib.io.figures import (  # matplotlib only where figures are made
+            Histogram,
+            histogram_plot,
+        )
 
-    out = prepare_dir(out)
-    info = summary(study)
-    write_text(out / "runs.csv", csv_text(COLUMNS, study.table))
-    nom = {k: math.nan if v is None else float(v) for k, v in study.nominal.items()}
-    panels = [
-        Histogram(study.column("vib_rms"), "vib_rms  [m/s²]", [(nom["vib_rms"], "nominal"),
-                  (LEVEL_LIMIT * nom["vib_rms"], f"{LEVEL_LIMIT:g} × nominal")]),
-        Histogram(study.column("speed_error_final"), "speed_error_final  [m/s]",
-                  [(nom["speed_error_final"], "nominal")]),
-        Histogram(study.column("speed_error_rms"), "speed_error_rms  [m/s]",
-                  [(nom["speed_error_rms"], "nominal")]),
-    ]  # fmt: skip
-    n, pm = len(study.table), 100 * study.spread
-    title = f"{n} runs, ±{pm:g}% on each plant ratio, seed {study.seed}"
-    histogram_plot(out / "histogram.png", panels, title=title)
-    options = {
-        "runs": n,
-        "requested": study.requested,
-        "spread": study.spread,
-        "seed": study.seed,
-        "ratios": RATIOS,
-    }
-    options |= {"growth_limit": GROWTH_LIMIT, "level_limit": LEVEL_LIMIT}
-    info_json = provenance(study.base, robustness=options, nominal=study.nominal, summary=info)
-    write_json(out / "params.json", info_json)
-    write_text(out / "report.md", _report(study, info))
-    return [out / n for n in ("runs.csv", "histogram.png", "params.json", "report.md")]
+        out = prepare_dir(out)
+        info = summary(study)
+        write_text(out / "runs.csv", csv_text(COLUMNS, study.table))
+        nom = {k: math.nan if v is None else float(v) for k, v in study.nominal.items()}
+        panels = [
+            Histogram(study.column("vib_rms"), "vib_rms  [m/s²]", [(nom["vib_rms"], "nominal"),
+                      (LEVEL_LIMIT * nom["vib_rms"], f"{LEVEL_LIMIT:g} × nominal")]),
+            Histogram(study.column("speed_error_final"), "speed_error_final  [m/s]",
+                      [(nom["speed_error_final"], "nominal")]),
+            Histogram(study.column("speed_error_rms"), "speed_error_rms  [m/s]",
+                      [(nom["speed_error_rms"], "nominal")]),
+        ]  # fmt: skip
+        n, pm = len(study.table), 100 * study.spread
+        title = f"{n} runs, ±{pm:g}% on each plant ratio, seed {study.seed}"
+        histogram_plot(out / "histogram.png", panels, title=title)
+        options = {
+            "runs": n,
+            "requested": study.requested,
+            "spread": study.spread,
+            "seed": study.seed,
+            "ratios": RATIOS,
+        }
+        options |= {"growth_limit": GROWTH_LIMIT, "level_limit": LEVEL_LIMIT}
+        info_json = provenance(study.base, robustness=options, nominal=study.nominal, summary=info)
+        write_json(out / "params.json", info_json)
+        write_text(out / "report.md", _report(study, info))
+        return [out / n for n in ("runs.csv", "histogram.png", "params.json", "report.md")]

@@ -14,6 +14,14 @@ The shipped scenarios are the ``*.toml`` files of the package
 lists them. A user adds their own with ``--scenarios DIR``: every ``*.toml`` in
 ``DIR``. A user file whose name is that of a shipped scenario is refused (a
 name always means the same scenario); so is any malformed file, before any run.
+Every entry of ``DIR`` named ``*.toml`` must be a regular file (or a link to
+one): a folder, FIFO, socket or device of that name is refused by its type
+before any scenario is opened (a FIFO would block the command for good);
+entries with other names are not looked at. Each file is read through the one
+way in (:func:`scanvib.gateway.reading.read_toml`: at most 1 MiB, UTF-8,
+nesting and integer limits). Control characters in a description (ESC, CR,
+BEL, ...) are kept as their escapes (:func:`scanvib.gateway.text.printable`),
+so no report or listing carries them raw.
 
 File format
 -----------
@@ -54,6 +62,7 @@ Examples
 
 from __future__ import annotations
 
+import os
 import re
 from collections.abc import Iterable
 from dataclasses import dataclass
@@ -62,8 +71,10 @@ from pathlib import Path
 from typing import Any
 
 from scanvib.config.params import PRESETS, Config
-from scanvib.config.sources import apply, load_toml
+from scanvib.config.sources import MAX_CONFIG_BYTES, apply
 from scanvib.errors import ConfigError, ParameterError, ScanvibError
+from scanvib.gateway.reading import file_kind, read_toml
+from scanvib.gateway.text import printable
 from scanvib.rig.scan import job_duration
 
 __all__ = [
@@ -198,11 +209,7 @@ def read_scenario(path: str | Path, shipped: bool = False) -> ScenarioFile:
     name, where = path.stem, str(path)
     if not NAME_PATTERN.fullmatch(name):
         raise _refuse(where, f"name {name!r} is invalid; allowed: letters, digits, _ + -")
-    try:
-        raw = load_toml(path)
-    except ConfigError as exc:  # "config file 'PATH' is malformed TOML: ..."
-        text = str(exc).replace(f"config file {where!r} ", f"scenario file {where!r}: ", 1)
-        raise ConfigError(text) from None
+    raw = read_toml(path, what=f"scenario file {where!r}", max_bytes=MAX_CONFIG_BYTES)
     table = raw.pop("scenario", None)
     if not isinstance(table, dict):
         raise _refuse(where, "[scenario] table is missing; allowed: description = '...'")
@@ -223,7 +230,7 @@ def read_scenario(path: str | Path, shipped: bool = False) -> ScenarioFile:
     if nominal is not None and not isinstance(nominal, dict):
         raise _refuse(where, f"scenario.nominal = {nominal!r}; allowed: a table of sections")
     mode_error = None if err is None else float(err)
-    spec = ScenarioFile(name, where, text.strip(), raw, nominal, mode_error, shipped)
+    spec = ScenarioFile(name, where, printable(text.strip()), raw, nominal, mode_error, shipped)
     build_scenario(spec, suite_base())  # every key and value checked on the default rig
     return spec
 
@@ -246,6 +253,8 @@ def read_scenarios(folder: str | Path | None = None) -> list[ScenarioFile]:
             f"--scenarios {str(folder)!r} is not a folder; allowed: a folder of *.toml"
         )
     mine = sorted(folder.glob("*.toml"))
+    for path in mine:  # every entry by its type first: none is opened before all are files
+        _check_entry(path)
     if not mine:
         raise ConfigError(
             f"--scenarios {str(folder)!r} holds no *.toml file; allowed: NAME.toml files"
@@ -258,6 +267,20 @@ def read_scenarios(folder: str | Path | None = None) -> list[ScenarioFile]:
             )
         specs.append(read_scenario(path))
     return specs
+
+
+def _check_entry(path: Path) -> None:
+    """Refuse a ``*.toml`` entry of a scenario folder that is not a regular file, unopened."""
+    try:
+        kind = file_kind(os.stat(path).st_mode)
+    except OSError as exc:  # a dangling link, a permission
+        reason = exc.strerror or type(exc).__name__
+        raise ConfigError(f"scenario file {str(path)!r} cannot be read: {reason}") from None
+    if kind is not None:
+        raise ConfigError(
+            f"scenario file {str(path)!r} is {kind}; allowed: a regular file "
+            "(every *.toml of the folder is read)"
+        )
 
 
 def build_scenario(spec: ScenarioFile, base: Config) -> Scenario:

@@ -28,6 +28,7 @@ import io
 import itertools
 import json
 import math
+import os
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,6 +40,8 @@ from scanvib.config.params import MATCHED, Config
 from scanvib.config.runs import RunTable, normalize
 from scanvib.config.sources import parse_value, split_key
 from scanvib.errors import ConfigError
+from scanvib.gateway.reading import decode_text, file_kind, read_bytes
+from scanvib.io.tables import parse_number
 from scanvib.sim.budget import check_cost, check_run, format_bytes, memory_limit, run_cost
 from scanvib.version import __version__
 
@@ -190,33 +193,33 @@ COST_SAMPLES = 256
 
 
 def _read_bounded(path: Path) -> str:
-    """The text of a samples file, after checking its size (and that it is a file)."""
+    """The text of a samples file, after checking that it is a regular file and its size.
+
+    The file is refused by its type before it is opened (a FIFO would block) and by
+    its size (:func:`scanvib.sim.budget.check_cost`) before it is read; the read is
+    the one way in's (:func:`scanvib.gateway.reading.read_bytes`).
+    """
+    what = f"samples file {str(path)!r}"
     try:
-        if not path.is_file():
-            what = "does not exist" if not path.exists() else "is not a regular file"
-            raise ConfigError(f"samples file {str(path)!r} {what}")
-        size = path.stat().st_size
-        limit = memory_limit() / SAMPLES_MEMORY_FACTOR
-        check_cost(
-            f"samples file {str(path)!r} ({format_bytes(size)})",
-            nbytes=size * SAMPLES_MEMORY_FACTOR,
-            seconds=size * SAMPLES_SECONDS_PER_BYTE,
-            allowed=f"a samples file of at most {format_bytes(limit)}",
-        )
-        with path.open("rb") as handle:
-            data = handle.read(size + 1)
+        info = os.stat(path)
+    except FileNotFoundError:
+        raise ConfigError(f"{what} does not exist") from None
     except OSError as exc:
         reason = exc.strerror or type(exc).__name__
-        raise ConfigError(f"samples file {str(path)!r} cannot be read: {reason}") from None
-    if len(data) > size:  # it grew while being read
-        raise ConfigError(f"samples file {str(path)!r} changed while it was read")
-    try:
-        return data.decode("utf-8-sig")  # a BOM, as spreadsheets write it, is accepted
-    except UnicodeDecodeError as exc:
-        raise ConfigError(
-            f"samples file {str(path)!r} is not UTF-8 text (byte {exc.start}); allowed: a CSV "
-            "file in UTF-8"
-        ) from None
+        raise ConfigError(f"{what} cannot be read: {reason}") from None
+    kind = file_kind(info.st_mode)
+    if kind is not None:
+        raise ConfigError(f"{what} is not a regular file ({kind}); allowed: a CSV file")
+    size = int(info.st_size)
+    limit = memory_limit() / SAMPLES_MEMORY_FACTOR
+    check_cost(
+        f"{what} ({format_bytes(size)})",
+        nbytes=size * SAMPLES_MEMORY_FACTOR,
+        seconds=size * SAMPLES_SECONDS_PER_BYTE,
+        allowed=f"a samples file of at most {format_bytes(limit)}",
+    )
+    raw = read_bytes(path, what=what, max_bytes=size, allowed="a CSV file")
+    return decode_text(raw, what=what)  # a BOM, as spreadsheets write it, is accepted
 
 
 def read_samples(path: str | Path) -> dict[str, list[Any]]:
@@ -249,7 +252,14 @@ def read_samples(path: str | Path) -> dict[str, list[Any]]:
         for key, cell in zip(keys, row, strict=True):
             text = cell.strip()
             if (key, text) not in cache:
-                cache[(key, text)] = normalize(key, parse_value(text))
+                value = parse_value(text)
+                number = isinstance(value, int | float) and not isinstance(value, bool)
+                if number and parse_number(text) is None:  # TOML's 1_000, 0x10: not in a CSV
+                    raise ConfigError(
+                        f"samples file {str(path)!r} line {line}, column {key!r} is not a "
+                        "plain decimal number; allowed: digits, a point and an exponent"
+                    )
+                cache[(key, text)] = normalize(key, value)
             columns[key].append(cache[(key, text)])
     return columns
 

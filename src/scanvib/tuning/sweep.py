@@ -4,20 +4,29 @@ Layout beside ``--out sweep.csv``:
 
 ``sweep.json``
     The manifest: the sweep definition (base configuration, varied keys and
-    values, chunk size, format) and the scanvib version, plus ``complete``.
+    values, chunk size, format, the scanvib version), plus ``complete`` and,
+    once complete, the size, row count and SHA-256 of the table
+    (:mod:`scanvib.tuning.sweep_manifest`).
 ``sweep.csv.parts/chunk-0000000.csv`` ...
     One file per finished chunk, each written atomically (temporary file +
-    rename), so a chunk file is either complete or absent.
+    rename), so a chunk file is either complete or absent. Each carries the
+    sweep's identity and a checksum of its rows (:mod:`scanvib.tuning.sweep_parts`).
 
-A rerun with the same ``--out`` reads the manifest; if the definition is the
-same it computes only the missing chunks, otherwise it refuses with a
-one-line error instead of mixing results. When every chunk exists, the chunks
-are concatenated in order into ``--out`` (atomically), the manifest is
-marked complete and the chunk files (and then the parts folder, if nothing
-else is in it) are removed. The final file of a resumed sweep is therefore
-identical to that of an uninterrupted one; a chunk file whose row count is
-not its chunk's is computed again, and the reported number of runs is the
-number of rows in the final file.
+A rerun with the same ``--out`` reads the manifest (a regular file within
+size, depth and number limits, every field checked); if the definition is the
+same it verifies every file in the parts folder and computes only the missing
+chunks, otherwise it refuses with a one-line error instead of mixing results.
+Anything in the parts folder that is not a chunk of this sweep which verifies
+(an unknown file, a link, a folder, a chunk of another sweep, a damaged chunk)
+is refused with one line naming it, before any new work. When every chunk
+exists, the chunks are verified again and concatenated in order into
+``--out`` (atomically), the manifest is marked complete with the table's
+checksum and the chunk files (and then the parts folder, if nothing else is in
+it) are removed. The final file of a resumed sweep is therefore identical to
+that of an uninterrupted one, and the reported number of runs is the number
+of rows in the final file. A rerun of a complete sweep reports "already
+complete" only if the table still has the recorded checksum; a table changed
+since is refused.
 
 ``sweep.csv.lock``
     While a sweep runs, it holds an exclusive lock (``flock``) on this file,
@@ -39,8 +48,8 @@ finished); the report counts them.
 
 from __future__ import annotations
 
-import contextlib
 import json
+import os
 import shutil
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
@@ -55,11 +64,17 @@ from scanvib.sim.metrics import METRIC_NAMES
 from scanvib.tuning.chunk import FAILURE_COLUMN, STATUS_COLUMN, compute_chunk
 from scanvib.tuning.grid import BYTES_PER_CONFIG, Axis, Sweep
 from scanvib.tuning.lock import lock_path, parts_dir, sweep_lock
+from scanvib.tuning.sweep_manifest import (
+    MANIFEST_KIND,
+    HashingWriter,
+    output_problem,
+    read_manifest,
+)
+from scanvib.tuning.sweep_parts import Parts, sweep_digest
 from scanvib.tuning.sweep_table import (
     BAR_FORMAT,
     CELL_BYTES,
     FORMATS,
-    arrow_table,
     csv_rows,
     failed,
     sweep_bar,
@@ -92,9 +107,11 @@ Executor = Callable[[Iterable[tuple[int, Any, dict[str, list[Any]]]]], Iterator[
 class SweepReport:
     """What a sweep did.
 
-    ``n_runs`` is the number of rows in the final file (counted in it), ``n_chunks`` the
-    chunks, ``computed`` and ``resumed`` those computed now and found finished, ``diverged``
-    the rows of failed runs (diverged or flagged, see the module docstring).
+    ``n_runs`` is the number of rows in the final file (counted as it is written; for a
+    sweep already complete, the count its manifest recorded with the file's checksum, which
+    the file still has), ``n_chunks`` the chunks, ``computed`` and ``resumed`` those computed
+    now and found finished (each verified), ``diverged`` the rows of failed runs (diverged
+    or flagged, see the module docstring).
     """
 
     out: Path
@@ -104,10 +121,6 @@ class SweepReport:
     resumed: int
     diverged: int
     already_complete: bool = False
-
-
-def _chunk_path(parts: Path, k: int, fmt: str) -> Path:
-    return parts / f"chunk-{k:07d}.{fmt}"
 
 
 class SweepRunner:
@@ -137,6 +150,14 @@ class SweepRunner:
         self.lock = lock_path(self.out)
         self.check_size()
         self.definition = {**sweep.definition(), "chunk_size": chunk_size, "format": self.fmt}
+        self.chunks = Parts(
+            self.parts, self.fmt, sweep_digest(self.definition), self.columns, self.kinds,
+            chunk_size, self.n_runs,
+        )  # fmt: skip
+        #: Set by :meth:`check`: the chunks found finished (verified), and whether ``out``
+        #: is the finished table its manifest recorded.
+        self.done: set[int] = set()
+        self.finished = False
 
     def check_size(self) -> None:
         """Refuse a chunk that would not fit in memory, or a table that would not fit on disk.
@@ -167,31 +188,30 @@ class SweepRunner:
             )
 
     def check(self) -> dict[str, Any] | None:
-        """Check ``out`` against its manifest before anything is written.
+        """Check ``out``, its manifest and its parts folder before anything is written.
 
-        Returns the stored manifest when this is a rerun of the same sweep.
+        Returns the stored manifest when this is a rerun of the same sweep, and
+        sets :attr:`finished` (the manifest is complete and ``out`` verifies
+        against it) or else :attr:`done` (the chunks found, each verified).
 
         Raises
         ------
         OutputError
-            If ``out`` holds other results, or no manifest vouches for it.
+            If ``out`` holds other results or no manifest vouches for it, if the
+            manifest is unreadable or not one, if a complete ``out`` changed
+            since, or if the parts folder holds anything but verified chunks.
         """
         check_file_target(self.out)
-        if not self.manifest_path.exists():
-            if self.out.exists() or self.parts.exists():
+        self.done, self.finished = set(), False
+        if not os.path.lexists(self.manifest_path):
+            if os.path.lexists(self.out) or self.chunks.holds_anything():
                 raise OutputError(
                     f"{str(self.out)!r} exists without its sweep manifest "
                     f"{str(self.manifest_path)!r}; refusing to overwrite it"
                 )
             return None
-        try:
-            stored = json.loads(self.manifest_path.read_text(encoding="utf-8"))
-            old = stored["definition"]
-        except (OSError, ValueError, KeyError, TypeError):
-            raise OutputError(
-                f"{str(self.manifest_path)!r} is not a scanvib sweep manifest; refusing to "
-                f"overwrite {str(self.out)!r}"
-            ) from None
+        stored = read_manifest(self.manifest_path, self.out, self._manifest_limit())
+        old = stored["definition"]
         if old != self.definition:
             differ = sorted(
                 k for k in set(old) | set(self.definition) if old.get(k) != self.definition.get(k)
@@ -201,65 +221,46 @@ class SweepRunner:
                 f"use another --out, or delete it with {self.manifest_path.name} and "
                 f"{self.parts.name}/ to start over"
             )
+        if stored["complete"] and os.path.lexists(self.out):
+            problem = output_problem(self.out, stored["output"])
+            if problem is not None:
+                raise OutputError(
+                    f"{str(self.out)!r} is not the table its sweep manifest "
+                    f"{str(self.manifest_path)!r} recorded ({problem}); it changed after the "
+                    "sweep finished: move it away to compute the sweep again, or choose "
+                    "another output"
+                )
+            self.finished = True
+        else:
+            self.done = self.chunks.scan()
         return stored
 
-    def _write_manifest(self, complete: bool, diverged: int | None = None) -> None:
-        write_json(
-            self.manifest_path,
-            {
-                "kind": "scanvib sweep",
-                "complete": complete,
-                "definition": self.definition,
-                "columns": self.columns,
-                "n_chunks": self.n_chunks,
-                "diverged": diverged,
-                "data": self.out.name,
-            },
-        )
+    def _manifest(
+        self, complete: bool, diverged: int | None = None, output: dict[str, Any] | None = None
+    ) -> dict[str, Any]:
+        return {
+            "kind": MANIFEST_KIND,
+            "complete": complete,
+            "definition": self.definition,
+            "columns": self.columns,
+            "n_chunks": self.n_chunks,
+            "diverged": diverged,
+            "data": self.out.name,
+            "output": output,
+        }
+
+    def _manifest_limit(self) -> int:
+        """Largest manifest read: twice this sweep's own (a larger one cannot be the same)."""
+        return 2 * len(json.dumps(self._manifest(False), indent=2)) + 65536
+
+    def _write_manifest(
+        self, complete: bool, diverged: int | None = None, output: dict[str, Any] | None = None
+    ) -> None:
+        write_json(self.manifest_path, self._manifest(complete, diverged, output))
 
     def chunk_rows(self, k: int) -> int:
         """Number of runs of chunk ``k``."""
-        return min((k + 1) * self.chunk_size, self.n_runs) - k * self.chunk_size
-
-    def _rows_in(self, path: Path) -> int:
-        """Rows of a chunk file (-1 if it cannot be read)."""
-        try:
-            if self.fmt == "csv":
-                with path.open("rb") as handle:
-                    return sum(1 for _ in handle)
-            import pyarrow.parquet as pq
-
-            return int(pq.ParquetFile(path).metadata.num_rows)
-        except Exception:  # a damaged chunk is computed again
-            return -1
-
-    def _done(self) -> set[int]:
-        """The chunks whose files are complete (a file with the wrong row count is redone)."""
-        if not self.parts.is_dir():
-            return set()
-        done = set()
-        for path in self.parts.glob(f"chunk-*.{self.fmt}"):
-            stem = path.stem.removeprefix("chunk-")
-            k = int(stem) if stem.isdigit() else self.n_chunks
-            if k < self.n_chunks and path.is_file() and self._rows_in(path) == self.chunk_rows(k):
-                done.add(k)
-        return done
-
-    def _clean_parts(self) -> None:
-        """Remove the chunk files (and their temporaries) this sweep wrote, then the
-        parts folder if it is empty; anything else in it is left alone."""
-        if not self.parts.is_dir():
-            return
-        for path in self.parts.iterdir():
-            name = path.name
-            stem = name.removeprefix(".").removeprefix("chunk-")
-            ours = name.startswith(("chunk-", ".chunk-")) and stem[:7].isdigit()
-            ours = ours and (name.endswith(f".{self.fmt}") or name.endswith(".tmp"))
-            if ours and path.is_file() and not path.is_symlink():
-                with contextlib.suppress(FileNotFoundError):
-                    path.unlink()
-        with contextlib.suppress(OSError):  # not empty: a file scanvib did not write
-            self.parts.rmdir()
+        return self.chunks.rows(k)
 
     def tasks(self, pending: list[int]) -> Iterator[tuple[int, Any, dict[str, list[Any]]]]:
         """(chunk index, base configuration, varied columns) of each pending chunk."""
@@ -267,47 +268,38 @@ class SweepRunner:
             lo, hi = k * self.chunk_size, min((k + 1) * self.chunk_size, self.n_runs)
             yield k, self.sweep.base, self.sweep.columns(lo, hi)
 
-    def _write_chunk(self, k: int, chunk: dict[str, Any]) -> None:
-        path = _chunk_path(self.parts, k, self.fmt)
-        if self.fmt == "csv":
-            with atomic_open(path) as handle:
-                handle.write(csv_rows(self.columns, chunk))
-        else:
-            import pyarrow.parquet as pq
+    def _assemble(self) -> tuple[int, int, dict[str, Any]]:
+        """Concatenate the chunks, each verified again, into ``out``.
 
-            table = arrow_table(self.columns, self.kinds, chunk)
-            with atomic_open(path, "wb") as handle:
-                pq.write_table(table, handle)
-
-    def _assemble(self) -> tuple[int, int]:
-        """Concatenate the chunks into ``out``; returns (rows written, failed runs).
+        Returns (rows written, failed runs, the manifest's ``output`` record).
 
         Raises
         ------
         OutputError
-            If the chunks do not hold exactly one row per run (nothing is
-            then written, and the manifest stays incomplete).
+            If a chunk does not verify, or the chunks do not hold exactly one row
+            per run (nothing is then written, and the manifest stays incomplete).
         """
         failures = rows = 0
-        paths = [_chunk_path(self.parts, k, self.fmt) for k in range(self.n_chunks)]
         if self.fmt == "csv":
-            with atomic_open(self.out) as dest:
-                dest.write(",".join(self.columns) + "\n")
-                for path in paths:
-                    with path.open(encoding="utf-8") as src:
-                        for line in src:
-                            rows += 1
-                            failures += not line.rstrip("\n").endswith(",")
-                            dest.write(line)
+            with atomic_open(self.out, "wb") as handle:
+                dest = HashingWriter(handle)
+                dest.write((",".join(self.columns) + "\n").encode())
+                for k in range(self.n_chunks):
+                    data = self.chunks.load(k)
+                    lines = data.split(b"\n")[:-1]
+                    rows += len(lines)
+                    failures += sum(not line.endswith(b",") for line in lines)
+                    dest.write(data)
                 self._check_rows(rows)
-            return rows, failures
+            return rows, failures, dest.record(rows)
         import pyarrow.compute as pc
         import pyarrow.parquet as pq
 
-        with atomic_open(self.out, "wb") as dest:
+        with atomic_open(self.out, "wb") as handle:
+            dest = HashingWriter(handle)
             writer = None
-            for path in paths:
-                table = pq.read_table(path)
+            for k in range(self.n_chunks):
+                table = self.chunks.load(k)
                 rows += table.num_rows
                 failures += int(pc.sum(pc.not_equal(table[FAILURE_COLUMN], "")).as_py() or 0)
                 if writer is None:
@@ -316,7 +308,7 @@ class SweepRunner:
             if writer is not None:
                 writer.close()
             self._check_rows(rows)
-        return rows, failures
+        return rows, failures, dest.record(rows)
 
     def _check_rows(self, rows: int) -> None:
         if rows != self.n_runs:
@@ -324,11 +316,6 @@ class SweepRunner:
                 f"the chunks of {str(self.out)!r} hold {rows} rows, not the sweep's "
                 f"{self.n_runs}; nothing was written, run the sweep again to redo them"
             )
-
-    def rows_in_output(self) -> int:
-        """Data rows in the finished ``out`` (-1 if it cannot be read)."""
-        rows = self._rows_in(self.out)
-        return rows - 1 if self.fmt == "csv" and rows > 0 else rows
 
     def run(
         self,
@@ -359,17 +346,15 @@ class SweepRunner:
         on_chunk: Callable[[int], None] | None,
     ) -> SweepReport:
         stored = self.check()
-        if stored is not None and stored.get("complete") and self.out.exists():
-            rows = self.rows_in_output()
-            if rows == self.n_runs:
-                self._clean_parts()
-                return SweepReport(
-                    self.out, rows, self.n_chunks, 0, self.n_chunks,
-                    int(stored.get("diverged") or 0), already_complete=True,
-                )  # fmt: skip
+        if stored is not None and self.finished:
+            self.chunks.clean()
+            return SweepReport(
+                self.out, stored["output"]["rows"], self.n_chunks, 0, self.n_chunks,
+                int(stored["diverged"] or 0), already_complete=True,
+            )  # fmt: skip
+        done = self.done
         self._write_manifest(complete=False)
         self.parts.mkdir(parents=True, exist_ok=True)
-        done = self._done()
         pending = [k for k in range(self.n_chunks) if k not in done]
         bar = sweep_bar(self.n_runs, sum(self.chunk_rows(k) for k in done), progress)
         if executor is None:
@@ -385,15 +370,15 @@ class SweepRunner:
                         f"chunk {k} came back with {len(chunk[STATUS_COLUMN])} rows, not "
                         f"{self.chunk_rows(k)}; it was not written"
                     )
-                self._write_chunk(k, chunk)
+                self.chunks.write(k, chunk)
                 bar.update(len(chunk[STATUS_COLUMN]))
                 if on_chunk is not None:
                     on_chunk(k)
         finally:
             bar.close()
-        rows, failures = self._assemble()
-        self._write_manifest(complete=True, diverged=failures)
-        self._clean_parts()
+        rows, failures, output = self._assemble()
+        self._write_manifest(complete=True, diverged=failures, output=output)
+        self.chunks.clean()
         return SweepReport(self.out, rows, self.n_chunks, len(pending), len(done), failures)
 
 

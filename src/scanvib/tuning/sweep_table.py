@@ -2,7 +2,8 @@
 
 :mod:`scanvib.tuning.sweep` writes each chunk with :func:`csv_rows` or
 :func:`arrow_table` and shows :func:`sweep_bar`; it re-exports the names
-of this module's ``__all__`` but :func:`arrow_table` and :func:`cell_text`.
+of this module's ``__all__`` but :func:`arrow_schema`, :func:`arrow_table` and
+:func:`cell_text`.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ __all__ = [
     "BAR_FORMAT",
     "CELL_BYTES",
     "FORMATS",
+    "arrow_schema",
     "arrow_table",
     "cell_text",
     "csv_rows",
@@ -63,22 +65,31 @@ def csv_rows(columns: list[str], chunk: dict[str, Any]) -> str:
     return "".join(",".join(cell_text(v) for v in row) + "\n" for row in zip(*lists, strict=True))
 
 
-def arrow_table(columns: list[str], kinds: dict[str, str], chunk: dict[str, Any]) -> Any:
-    """A computed chunk as a :class:`pyarrow.Table` (``kinds``: column → float, int, bool,
-    str or text; a str column is written as its CSV cells)."""
+def arrow_schema(columns: list[str], kinds: dict[str, str]) -> Any:
+    """The :class:`pyarrow.Schema` of a chunk (``kinds``: column → float, int, bool, str or
+    text; str and text columns are strings), without metadata."""
     import pyarrow as pa
 
+    types = {"float": pa.float64(), "int": pa.int64(), "bool": pa.bool_()}
+    return pa.schema([(c, types.get(kinds.get(c, "float"), pa.string())) for c in columns])
+
+
+def arrow_table(columns: list[str], kinds: dict[str, str], chunk: dict[str, Any]) -> Any:
+    """A computed chunk as a :class:`pyarrow.Table` of :func:`arrow_schema` (a str column is
+    written as its CSV cells)."""
+    import pyarrow as pa
+
+    schema = arrow_schema(columns, kinds)
     arrays = []
-    for c in columns:
+    for c, field in zip(columns, schema, strict=True):
         kind = kinds.get(c, "float")
         if kind == "text":
-            arrays.append(pa.array([str(v) for v in chunk[c]], type=pa.string()))
+            arrays.append(pa.array([str(v) for v in chunk[c]], type=field.type))
         elif kind == "str":
-            arrays.append(pa.array([cell_text(v) for v in chunk[c]], type=pa.string()))
+            arrays.append(pa.array([cell_text(v) for v in chunk[c]], type=field.type))
         else:
-            arrow_type = {"float": pa.float64(), "int": pa.int64(), "bool": pa.bool_()}[kind]
-            arrays.append(pa.array(chunk[c], type=arrow_type))
-    return pa.Table.from_arrays(arrays, names=columns)
+            arrays.append(pa.array(chunk[c], type=field.type))
+    return pa.Table.from_arrays(arrays, schema=schema)
 
 
 #: The sweep's bar: done/total runs, rate and time left (tqdm's ``bar_format``).

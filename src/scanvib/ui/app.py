@@ -9,9 +9,14 @@ milliseconds; the time it took is on the page) and hands the simulation and
 number, which runs them in a worker process when the server gives a pool
 (:func:`scanvib.ui.server.worker_pool`): a result whose generation is no longer
 the newest is dropped, so a newer slider move always supersedes a stale run.
+A run that fails (a refused setting, a divergence, a worker process that
+stopped and was replaced: :mod:`scanvib.ui.pool`) shows its one line in the
+status and clears the traces, so no curve of an older design stays on screen.
 The buttons: "save design" (the TOML ``simulate --config`` takes), "export C"
 (``export-c``'s folder as a zip), "compare" (the suite's table, in a second worker).
 
+Texts that may hold a user's words (the uploaded file's name, error messages) are
+plain text panes, never Markdown, so no name can add markup or script to the page.
 Elements carry stable CSS classes for tests and scripts: ``sv-<name>`` (e.g.
 ``sv-beta``, ``sv-dominant``, ``sv-error``).
 """
@@ -33,6 +38,7 @@ import panel as pn
 from scanvib.config.params import PRESETS, DesignParams
 from scanvib.errors import ScanvibError
 from scanvib.ui import actions, live, views
+from scanvib.ui.pool import STOPPED, WorkerStoppedError
 from scanvib.ui.state import (
     KINDS,
     SENSOR_PRESETS,
@@ -59,19 +65,25 @@ WEIGHT_RANGES = {
     "centring": (0.0, 400.0, 1.0, "K_x [input/m]"),
     "estimator_time": (0.005, 0.5, 0.001, "T_est [s]"),
 }
+#: The error box: the one-line message, as a red box.
+_ERROR_STYLE = {"color": "#842029", "background": "#f8d7da", "border": "1px solid #f5c2c7",
+                "border-radius": "4px", "padding": "0 8px", "white-space": "pre-wrap"}  # fmt: skip
 _GAIN_LABELS = {"alpha": "α [1/s]", "beta": "β [1/s]", "T": "T [s]"}
 
 
 def _attempt(job: Callable[..., Any], *args: Any, **kwargs: Any) -> tuple[Any, str | None]:
     """``job(*args, **kwargs)`` and None, or None and its one-line message.
 
-    A scanvib error reads as the command line prints it, any other exception (a bug) as
-    the command line's internal-error line; the page's workers live on either way.
+    A scanvib error reads as the command line prints it, a worker process that stopped as
+    :data:`scanvib.ui.pool.STOPPED`, any other exception (a bug) as the command line's
+    internal-error line; the page's workers live on either way.
     """
     try:
         return job(*args, **kwargs), None
     except ScanvibError as exc:
         return None, error_line(exc)
+    except WorkerStoppedError as exc:  # the pool was replaced: the next run works
+        return None, str(exc)
     except Exception as exc:
         return None, f"scanvib: internal error: {type(exc).__name__}: {exc}"
 
@@ -123,6 +135,7 @@ class DesignPage:
         self.compare_generation = 0
         self.dropped = 0  # stale results dropped
         self.shown: Composed | None = None  # the design whose run is on the page
+        self.run: live.Run | None = None  # that run (None: none on the page)
         self.timings: list[float] = []  # wall seconds per analysis update
         self.cpu_timings: list[float] = []  # the page thread's CPU seconds of each (no waiting)
         self._busy = False  # while the controls are set by the page itself
@@ -139,7 +152,7 @@ class DesignPage:
         self.preset = w.Select(label="rig preset", options=sorted(PRESETS), value=self.rig.preset,
                                css_classes=["sv-preset"])  # fmt: skip
         self.upload = w.FileInput(accept=".toml", multiple=False, css_classes=["sv-upload"])
-        self.rig_name = pn.pane.Markdown(f"rig: **{self.rig.name}**", css_classes=["sv-rig"])
+        self.rig_name = pn.pane.Str(f"rig: {self.rig.name}", css_classes=["sv-rig"])
         self.kind = w.Select(label="controller", options=list(KINDS), value=choice.kind,
                              css_classes=["sv-kind"])  # fmt: skip
         self.gains = {k: _slider(k, *GAIN_RANGES[k], _GAIN_LABELS[k], getattr(choice, k))
@@ -160,8 +173,8 @@ class DesignPage:
         self.export = w.FileDownload(callback=self._export_file, filename="scanvib_ctrl.zip",
                                      label="export C", css_classes=["sv-export"])  # fmt: skip
         self.compare = w.Button(label="compare", css_classes=["sv-compare"])
-        self.error = pn.pane.Alert("", alert_type="danger", visible=False,
-                                   css_classes=["sv-error"])  # fmt: skip
+        # plain text, never Markdown or HTML: a message may quote a user's file name
+        self.error = pn.pane.Str("", visible=False, css_classes=["sv-error"], styles=_ERROR_STYLE)
         self.analysis_text = pn.pane.Markdown("", css_classes=["sv-analysis"])
         self.dominant = pn.pane.Str("", css_classes=["sv-dominant"])
         self.timing = pn.pane.Str("", css_classes=["sv-timing"])
@@ -279,7 +292,7 @@ class DesignPage:
             self._busy = False
             return
         self.rig = rig
-        self.rig_name.object = f"rig: **{rig.name}**"
+        self.rig_name.object = f"rig: {rig.name}"
         self._refresh(done, run=True)
         self._set_controls(choice)
 
@@ -325,6 +338,8 @@ class DesignPage:
             outcome, failed = _attempt(self._call, step, done)
             cycle = step is live.limit_cycle
             self._later(doc, partial(self._posted, gen, done, cycle, outcome, failed))
+            if failed == STOPPED:
+                return  # the worker stopped: the page says so and waits for the next move
 
     def _call(self, job: Callable[..., Any], *args: Any) -> Any:
         """``job(*args)``, in a worker process if there is a pool (numba holds the GIL while it
@@ -351,6 +366,10 @@ class DesignPage:
         if failed is not None:
             self.progress.active = False
             self.status.object = failed
+            if not cycle or failed == STOPPED:  # no run of this design: no stale traces either
+                self.run, self.shown = None, None
+                views.clear_run(self.figs)
+                self.metrics.object = ""
         elif cycle:
             self.analysis = dataclasses.replace(self.analysis, limit_cycle=outcome)
             self.analysis_text.object = "\n\n".join(views.analysis_lines(self.analysis)[1:])

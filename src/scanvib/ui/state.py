@@ -5,8 +5,8 @@ own configuration path, so a value the page refuses is refused with the
 command line's one-line message (:func:`error_line`):
 
 * the rig (:class:`Rig`) is :func:`scanvib.config.sources.assemble` of a preset,
-  optionally an uploaded TOML file (at most :data:`MAX_UPLOAD_BYTES`, read by
-  :func:`scanvib.config.sources.load_toml`, never executed) and the command
+  optionally an uploaded TOML file (at most :data:`MAX_UPLOAD_BYTES`, parsed in memory
+  by :func:`scanvib.gateway.reading.parse_toml`, never written or executed) and the command
   line's flags, over the long-scan suite's base rig (:data:`scanvib.suite.SUITE_BASE`),
   as ``scanvib tune`` and ``scanvib compare`` build theirs;
 * the choices (:class:`Choice`: controller kind, α, β, T, the ``[design]``
@@ -32,13 +32,14 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import tempfile
-from pathlib import Path
+import re
 from typing import Any, NamedTuple
 
 from scanvib.config.params import MEMS_SENSORS, Config, DesignParams, SensorParams
 from scanvib.config.sources import apply, assemble, to_toml
 from scanvib.errors import ConfigError, ParameterError
+from scanvib.gateway.reading import decode_text, parse_toml
+from scanvib.gateway.text import printable
 from scanvib.studies.compare import METHODS, Cell, build_cell, method_config
 from scanvib.suite import SUITE_BASE, ScenarioFile, build_scenario, read_scenarios
 from scanvib.suite import Scenario as Scenario
@@ -58,6 +59,7 @@ __all__ = [
     "rig_from_preset",
     "rig_from_upload",
     "scenario_names",
+    "upload_name",
 ]
 
 #: Largest TOML file the page accepts, bytes (a configuration is a few kB).
@@ -117,14 +119,34 @@ def rig_from_preset(preset: str, config: Config | None = None) -> Rig:
     return Rig(f"preset {preset}", preset, assemble(preset, defaults=SUITE_BASE).config)
 
 
+def upload_name(filename: str) -> str:
+    """The name messages give an uploaded file: the last part of the browser's name, control
+    characters escaped, at most 80 characters; never used as a path.
+
+    Examples
+    --------
+    >>> upload_name("C:\\\\Users\\\\me\\\\design.toml"), upload_name("..")
+    ('design.toml', 'upload.toml')
+    >>> upload_name("a\\x1b.toml")
+    'a\\\\x1b.toml'
+    """
+    last = re.split(r"[/\\]", filename or "")[-1]
+    name = printable(last)[:80]
+    return "upload.toml" if name.strip(" .") == "" else name
+
+
 def rig_from_upload(filename: str, data: bytes, preset: str = "mems") -> Rig:
     """The rig of an uploaded TOML file over ``preset`` (size-checked, parsed, never executed).
+
+    The bytes are parsed in memory (:func:`scanvib.gateway.reading.decode_text`, then
+    :func:`~scanvib.gateway.reading.parse_toml`: nesting and integer limits); nothing is
+    written, and the browser's file name only names the file in messages (:func:`upload_name`).
 
     Raises
     ------
     ConfigError
-        For a file over :data:`MAX_UPLOAD_BYTES`, not UTF-8, malformed, or with an
-        unknown section or key (the message names the uploaded file's name).
+        For a file over :data:`MAX_UPLOAD_BYTES`, not UTF-8, malformed, nested too deep,
+        or with an unknown section or key (the message names the uploaded file's name).
     ParameterError
         For a value out of range, naming the field.
 
@@ -137,20 +159,21 @@ def rig_from_upload(filename: str, data: bytes, preset: str = "mems") -> Rig:
     ...
     scanvib.errors.ConfigError: config file 'a.toml' is malformed TOML: ...
     """
-    name = Path(filename or "upload.toml").name or "upload.toml"
+    name = upload_name(filename)
+    what = f"config file {name!r}"
     if len(data) > MAX_UPLOAD_BYTES:
         raise ConfigError(
-            f"config file {name!r} is {len(data)} bytes; allowed: a TOML configuration of at "
+            f"{what} is {len(data)} bytes; allowed: a TOML configuration of at "
             f"most {MAX_UPLOAD_BYTES // 1024} kB"
         )
-    with tempfile.TemporaryDirectory(prefix="scanvib-ui-") as tmp:
-        path = Path(tmp) / name
-        path.write_bytes(data)
-        try:
-            config = assemble(preset, path, defaults=SUITE_BASE).config
-        except (ConfigError, ParameterError) as exc:
-            text = str(exc).replace(repr(str(path)), repr(name)).replace(str(path), name)
-            raise type(exc)(text) from None
+    values = parse_toml(decode_text(data, what=what), what=what)
+    for section, entries in values.items():
+        if not isinstance(entries, dict):
+            raise ConfigError(
+                f"{what} has the key {printable(section)[:80]} outside a [section] table; "
+                "allowed: [section] tables of keys"
+            )
+    config = apply(assemble(preset, defaults=SUITE_BASE).config, values)
     return Rig(f"file {name}", preset, config)
 
 

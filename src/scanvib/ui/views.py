@@ -20,6 +20,7 @@ from scanvib.ui.live import Analysis, Run, metrics_rows
 __all__ = [
     "Figures",
     "analysis_lines",
+    "clear_run",
     "dominant_line",
     "make_figures",
     "metrics_markdown",
@@ -214,3 +215,21 @@ def show_run(figs: Figures, run: Run) -> None:
     figs.passive.data = {"t": p.t, "rel_acc": p.rel_acc, "drive_vel": p.drive_vel}
     n = min(d.freq.size, p.freq.size)
     figs.spectra.data = {"f": d.freq[:n], "design": d.amplitude[:n], "passive": p.amplitude[:n]}
+
+
+def clear_run(figs: Figures) -> None:
+    """Empty the time curves and the spectra (a run failed: no stale traces stay on screen).
+
+    Examples
+    --------
+    >>> from scanvib.ui.live import Trace
+    >>> t = np.linspace(0.0, 1.0, 5)
+    >>> figs = make_figures()
+    >>> show_run(figs, Run(Trace(t, t, t, t, t, t, {}), Trace(t, t, t, t, t, t, {})))
+    >>> clear_run(figs)
+    >>> len(figs.runs.data["t"]), len(figs.passive.data["t"]), len(figs.spectra.data["f"])
+    (0, 0, 0)
+    """
+    figs.runs.data = {"t": [], "rel_acc": [], "drive_vel": [], "ref_vel": []}
+    figs.passive.data = {"t": [], "rel_acc": [], "drive_vel": []}
+    figs.spectra.data = {"f": [], "design": [], "passive": []}
