@@ -30,7 +30,7 @@ from scanvib.analysis.stability import (
     routh_hurwitz_quartic,
 )
 from scanvib.config.params import Config
-from scanvib.io.files import prepare_dir, write_text
+from scanvib.io.files import batch, prepare_dir, write_text
 from scanvib.version import __version__
 
 __all__ = ["report_markdown", "write_outputs"]
@@ -329,13 +329,17 @@ def write_outputs(
     analysis: Mapping[str, Any],
     out: str | Path,
     grids: Mapping[str, Grid] | None = None,
+    appendix: str = "",
 ) -> tuple[list[Path], list[StabilityMap]]:
     """Write the stability maps, response figures and ``analysis.md`` into ``out``.
 
     ``analysis`` is the JSON-ready analysis of ``config``
     (:meth:`scanvib.analysis.report.Analysis.to_dict`). ``grids`` holds the
     ``alpha``, ``T`` and ``beta`` grids (default: :func:`scanvib.analysis.maps.default_grids`);
-    the maps are (α, T) and (α, β). Returns the files written and the maps (for the JSON).
+    the maps are (α, T) and (α, β). ``appendix`` is Markdown that closes ``analysis.md``
+    (the limit-cycle section). The files are renamed into place together when all
+    are written (:func:`scanvib.io.files.batch`), so a failure keeps an older set
+    whole. Returns the files written and the maps (for the JSON).
     """
     grids = default_grids() if grids is None else grids
     out = prepare_dir(out)
@@ -344,11 +348,15 @@ def write_outputs(
         stability_map(config, grids["alpha"], grids["beta"]),
     ]
     written = []
-    for m in maps:
-        path = out / f"stability_map_{m.x.name}_{m.y.name}.png"
-        _map_figure(m, path)
-        written.append(path)
-    figs = _response_figures(config, analysis, out)
-    written += [out / f for f in figs]
-    written.append(write_text(out / "analysis.md", report_markdown(config, analysis, maps, figs)))
+    with batch():
+        for m in maps:
+            path = out / f"stability_map_{m.x.name}_{m.y.name}.png"
+            _map_figure(m, path)
+            written.append(path)
+        figs = _response_figures(config, analysis, out)
+        written += [out / f for f in figs]
+        markdown = report_markdown(config, analysis, maps, figs)
+        if appendix:
+            markdown += "\n" + appendix
+        written.append(write_text(out / "analysis.md", markdown))
     return written, maps

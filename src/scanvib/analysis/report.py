@@ -256,13 +256,9 @@ class Analysis:
         :func:`scanvib.analysis.maps.default_grids`). Returns the files and the
         maps (:func:`scanvib.analysis.outputs.write_outputs`).
         """
-        written, maps = write_outputs(self.config, self.to_dict(), out, grids)
-        if self.limit_cycle is not None:  # its section closes analysis.md
-            from scanvib.io.files import write_text
-
-            md = Path(out) / "analysis.md"
-            write_text(md, md.read_text(encoding="utf-8") + "\n" + self.limit_cycle.markdown())
-        return written, maps
+        # The limit-cycle section, when there is a prediction, closes analysis.md.
+        appendix = "" if self.limit_cycle is None else self.limit_cycle.markdown()
+        return write_outputs(self.config, self.to_dict(), out, grids, appendix=appendix)
 
 
 def _extreme_field(config: Config) -> tuple[str, float] | None:

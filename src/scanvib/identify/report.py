@@ -37,7 +37,7 @@ from scanvib.gateway.reading import parse_toml
 from scanvib.gateway.text import printable
 from scanvib.identify.base import IdentifyError
 from scanvib.identify.pipeline import Identification
-from scanvib.io.files import prepare_dir, provenance, write_json, write_text
+from scanvib.io.files import batch, prepare_dir, provenance, write_json, write_text
 
 #: Unit of each plant ratio.
 UNITS = {"bt_mt": "m/s² per input unit", "ct_mt": "1/s", "ks_ms": "1/s²", "cs_ms": "1/s",
@@ -109,9 +109,15 @@ def _zoom(measured: np.ndarray, rate: float) -> slice:
 
 def write_report(result: Identification, out: str | Path) -> list[Path]:
     """Write the report files into ``out`` (see the module docstring); returns the paths."""
+    out = prepare_dir(out)
+    with batch():  # renamed into place together: a failure keeps an older report whole
+        return _write_files(result, out)
+
+
+def _write_files(result: Identification, out: Path) -> list[Path]:
+    """The files of :func:`write_report`, written into the existing folder ``out``."""
     from scanvib.io.figures import Panel, Series, panel_plot
 
-    out = prepare_dir(out)
     fit, log = result.fit, result.logs[0]
     t = log.t - log.t[0]
     meas, model, mask = fit.measured[0], fit.model[0], fit.masks[0]
