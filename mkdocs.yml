@@ -94,6 +94,7 @@ nav:
       - reference/index.md
       - scanvib (public API): reference/scanvib.md
       - config: reference/config.md
+      - gateway: reference/gateway.md
       - model: reference/model.md
       - io: reference/io.md
       - rig: reference/rig.md
