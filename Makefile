@@ -45,6 +45,7 @@ targets: $(STAMP)
 docs: $(STAMP)
 	NO_MKDOCS_2_WARNING=1 $(VENV)/bin/mkdocs build --strict --site-dir site
 
+# A mutant of io/stale.py sends SIGHUP to its parent (os.kill(pid, 1)): mutmut runs with it ignored.
 # Mutation testing (issue 15 point 7, issue 23), outside `make test`: mutmut 3 in a copy at
 # $(MUTWORK) (never under src/), plain-Python kernels, one worker at low priority.
 # `make mutation`: the 8 core modules -> bench/results/mutation.md. `make mutation ROOM=identify`
@@ -61,7 +62,7 @@ mutation: $(STAMP)
 	$(VENV)/bin/mutmut --version >/dev/null 2>&1 || $(PY) -m pip install --quiet 'mutmut>=3.10'
 	$(if $(KEEP),$(PY) bench/mutation.py refresh --work $(MUTWORK),$(PY) bench/mutation.py \
 		prepare --work $(MUTWORK) $(if $(ROOM),--room $(ROOM)) $(if $(filter on,$(JIT)),--jit))
-	cd $(MUTWORK) && NUMBA_DISABLE_JIT=$(if $(filter on,$(JIT)),0,1) nice -n 15 $(abspath $(VENV))/bin/mutmut run --max-children 1 $(MUTANTS)
+	trap '' HUP; cd $(MUTWORK) && NUMBA_DISABLE_JIT=$(if $(filter on,$(JIT)),0,1) nice -n 15 $(abspath $(VENV))/bin/mutmut run --max-children 1 $(MUTANTS)
 	$(PY) bench/mutation.py report --work $(MUTWORK) --out bench/results $(if $(ROOM),--room $(ROOM))
 
 clean:

@@ -99,7 +99,7 @@ def record_read(path: str, what: str) -> None:
     if _ACTIVE[0]:
         protect(path, what)
         return
-    if len(_READ) >= _MAX_READ:
+    while len(_READ) >= _MAX_READ:  # two keys a file: one pop a read would not bound it
         _READ.pop(next(iter(_READ)))
     _READ.setdefault(key, what)
     if (inode := _inode_key(path)) is not None:
