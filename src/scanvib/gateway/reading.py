@@ -301,10 +301,35 @@ def _digits(number: int) -> str:
         return f"more than {MAX_INT_DIGITS}"
 
 
-def _too_deep(what: str, error: type[ScanvibError]) -> ScanvibError:
-    return error(
-        f"{what} nests values more than {MAX_DEPTH} deep; allowed: at most {MAX_DEPTH} levels"
-    )
+def _parse(
+    loads: Callable[[str], Any],
+    syntax_error: type[ValueError],
+    syntax: str,
+    text: str,
+    what: str,
+    error: type[ScanvibError],
+) -> Any:
+    """``loads(text)`` within the structure limits: the one parse of TOML and JSON alike.
+
+    The parsers recurse (a deep nesting is a RecursionError) and convert
+    integers with Python's digit limit (a ValueError): both become refusals,
+    and :func:`check_structure` holds the result to :data:`MAX_DEPTH` and
+    :data:`MAX_INT_DIGITS`.
+    """
+    try:
+        parsed = loads(text)
+    except syntax_error as exc:  # a subclass of ValueError: caught first
+        raise error(f"{what} is {syntax}: {exc}") from None
+    except RecursionError:
+        raise error(
+            f"{what} nests values more than {MAX_DEPTH} deep; allowed: at most {MAX_DEPTH} levels"
+        ) from None
+    except ValueError:  # an integer beyond Python's conversion limit
+        raise error(
+            f"{what} holds an integer of more than {MAX_INT_DIGITS} digits; "
+            f"allowed: at most {MAX_INT_DIGITS} digits"
+        ) from None
+    return check_structure(parsed, what=what, error=error)
 
 
 def parse_toml(text: str, *, what: str, error: type[ScanvibError] = ConfigError) -> dict:
@@ -320,18 +345,7 @@ def parse_toml(text: str, *, what: str, error: type[ScanvibError] = ConfigError)
     ...     print(exc)
     override nests values more than 32 deep; allowed: at most 32 levels
     """
-    try:
-        parsed = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise error(f"{what} is malformed TOML: {exc}") from None
-    except RecursionError:
-        raise _too_deep(what, error) from None
-    except ValueError:  # an integer beyond Python's conversion limit
-        raise error(
-            f"{what} holds an integer of more than {MAX_INT_DIGITS} digits; "
-            f"allowed: at most {MAX_INT_DIGITS} digits"
-        ) from None
-    return check_structure(parsed, what=what, error=error)
+    return _parse(tomllib.loads, tomllib.TOMLDecodeError, "malformed TOML", text, what, error)
 
 
 def parse_json(text: str, *, what: str, error: type[ScanvibError] = ConfigError) -> Any:
@@ -347,18 +361,7 @@ def parse_json(text: str, *, what: str, error: type[ScanvibError] = ConfigError)
     ...     print(exc)
     manifest 'm.json' nests values more than 32 deep; allowed: at most 32 levels
     """
-    try:
-        parsed = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise error(f"{what} is not valid JSON: {exc}") from None
-    except RecursionError:
-        raise _too_deep(what, error) from None
-    except ValueError:
-        raise error(
-            f"{what} holds an integer of more than {MAX_INT_DIGITS} digits; "
-            f"allowed: at most {MAX_INT_DIGITS} digits"
-        ) from None
-    return check_structure(parsed, what=what, error=error)
+    return _parse(json.loads, json.JSONDecodeError, "not valid JSON", text, what, error)
 
 
 def read_toml(
