@@ -8,8 +8,6 @@ its own x and up to three vertical marks in three styles.
 
 from __future__ import annotations
 
-import warnings
-from collections.abc import Iterator
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -18,23 +16,7 @@ import pytest
 from matplotlib.colors import to_rgba
 from matplotlib.contour import ContourSet
 
-from scanvib.io import figures, files
 from scanvib.io.figures import Panel, Response, Series, bode_plot, heat_map, panel_plot
-
-
-@pytest.fixture
-def drawn(monkeypatch: pytest.MonkeyPatch) -> Iterator[list[plt.Figure]]:
-    """The figures the plot functions close, kept open for the test (closed after it)."""
-    closed: list[plt.Figure] = []
-    real_close = plt.close
-    monkeypatch.setattr(figures.plt, "close", closed.append)
-    files.reset()
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")
-        yield closed
-    for fig in closed:
-        real_close(fig)
-    files.reset()
 
 
 def legend_handles(ax: plt.Axes) -> dict[str, object]:

@@ -8,8 +8,6 @@ labels, scales and legends, and the PNG file it wrote.
 from __future__ import annotations
 
 import struct
-import warnings
-from collections.abc import Iterator
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -19,7 +17,7 @@ from matplotlib.colors import TwoSlopeNorm, to_rgba
 from matplotlib.contour import ContourSet
 from matplotlib.layout_engine import ConstrainedLayoutEngine
 
-from scanvib.io import figures, files
+from scanvib.io import figures
 from scanvib.io.figures import (
     Histogram,
     Panel,
@@ -34,21 +32,6 @@ from scanvib.io.figures import (
 )
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
-
-
-@pytest.fixture
-def drawn(monkeypatch: pytest.MonkeyPatch) -> Iterator[list[plt.Figure]]:
-    """The figures the plot functions close, kept open for the test (closed after it)."""
-    closed: list[plt.Figure] = []
-    real_close = plt.close
-    monkeypatch.setattr(figures.plt, "close", closed.append)
-    files.reset()
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")  # a raw matplotlib warning is a defect of the figure
-        yield closed
-    for fig in closed:
-        real_close(fig)
-    files.reset()
 
 
 def png_size(path: Path) -> tuple[int, int]:
